@@ -1,0 +1,1 @@
+"""Motion-capture datasets: import, cache, windows and splits, download."""

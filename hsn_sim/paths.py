@@ -1,0 +1,44 @@
+"""Where hsn_sim finds its model file, the user's motion data and its cache.
+
+The data folder holds raw motion capture as users downloaded it; the cache holds what
+``hsn-sim data import`` made of it. Both default to per-user folders and are overridden by
+environment variables, so the package never needs to know where a checkout lives.
+"""
+
+from __future__ import annotations
+
+import os
+from importlib import resources
+from pathlib import Path
+
+import platformdirs
+
+DATA_ENV = "HSN_SIM_DATA"
+CACHE_ENV = "HSN_SIM_CACHE"
+
+
+def asset_path(name: str) -> Path:
+    """Path of a model asset such as ``humanoid.xml``.
+
+    An installed wheel carries the assets inside the package (``hsn_sim/assets``); a source
+    checkout keeps them in the top-level ``assets/`` folder.
+    """
+    packaged = Path(str(resources.files("hsn_sim"))) / "assets" / name
+    if packaged.is_file():
+        return packaged
+    checkout = Path(__file__).resolve().parent.parent / "assets" / name
+    if checkout.is_file():
+        return checkout
+    raise FileNotFoundError(f"asset {name!r} not found in {packaged.parent} nor in {checkout.parent}")
+
+
+def data_dir() -> Path:
+    """Folder of raw motion-capture data: ``$HSN_SIM_DATA`` or the per-user data folder."""
+    env = os.environ.get(DATA_ENV)
+    return Path(env).expanduser() if env else Path(platformdirs.user_data_dir("hsn_sim")) / "mocap"
+
+
+def cache_dir() -> Path:
+    """Folder of imported datasets: ``$HSN_SIM_CACHE`` or the per-user cache folder."""
+    env = os.environ.get(CACHE_ENV)
+    return Path(env).expanduser() if env else Path(platformdirs.user_cache_dir("hsn_sim"))
