@@ -250,7 +250,7 @@ def write_bvh(
         for c in children[j]:
             emit(c, depth + 1)
         if not children[j] or j in end_sites:
-            out += [f"{pad}  End Site", pad + "  {", f"{pad}    OFFSET {vec(end_sites.get(j, np.zeros(3)))}", pad + "  }"]
+            out.extend([f"{pad}  End Site", pad + "  {", f"{pad}    OFFSET {vec(end_sites.get(j, np.zeros(3)))}", pad + "  }"])
         out.append(pad + "}")
 
     roots = [j for j in range(J) if parents[j] < 0]
