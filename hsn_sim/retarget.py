@@ -30,9 +30,15 @@ from hsn_sim.motion import FPS, Motion, sole_points
 from hsn_sim.skeleton import Skeleton, canonical
 
 # Rigid bodies with several children: (left point, right point, up point) that fix their frame.
+# From source points the chest takes its left-right axis from the shoulders, since some sources
+# put both clavicle joints on the spine; on a canonical pose its own children fix it exactly.
 _FRAME_BODIES = {
     "pelvis": ("left_hip", "right_hip", "spine"),
     "chest": ("left_shoulder", "right_shoulder", "neck"),
+}
+_CANONICAL_FRAME_BODIES = {
+    "pelvis": ("left_hip", "right_hip", "spine"),
+    "chest": ("left_clavicle", "right_clavicle", "neck"),
 }
 
 BUILTIN_MAPS = ("bandai", "cmu", "cmu-3dsmax", "cmu-asf", "deepmimic", "hsn_sim")
@@ -44,6 +50,7 @@ class JointMap:
     joints: dict  # canonical joint -> source spec
     description: str = ""
     first_frame: int = 0  # frames before it are calibration poses, not motion
+    canonical_source: bool = False  # already on the canonical skeleton: keep the feet and height as they are
 
     def source_joints(self) -> set[str]:
         """Every source joint name the map refers to."""
@@ -94,6 +101,7 @@ def parse_joint_map(data: dict, origin: str, skeleton: Skeleton | None = None) -
         joints=dict(joints),
         description=str(data.get("description", "")),
         first_frame=first_frame,
+        canonical_source=bool(data.get("canonical_source", False)),
     )
 
 
@@ -192,8 +200,23 @@ def _frame(left: np.ndarray, up: np.ndarray) -> np.ndarray:
     return np.stack([x, y, z], axis=-1)
 
 
-def fit_skeleton(points: np.ndarray, skeleton: Skeleton | None = None) -> np.ndarray:
-    """Canonical joint positions (T, 21, 3) that follow source points (Z up) with canonical bone lengths."""
+def frame_body_rotations(points: np.ndarray, skeleton: Skeleton, canonical_pose: bool = False) -> dict[int, np.ndarray]:
+    """World rotations (T, 3, 3) of the rigid multi-child bodies (pelvis, chest), keyed by joint index,
+    from source points or (``canonical_pose``) from a pose already on the canonical skeleton."""
+    idx = skeleton.index
+    bodies = _CANONICAL_FRAME_BODIES if canonical_pose else _FRAME_BODIES
+    return {
+        idx(body): _frame(points[:, idx(left)] - points[:, idx(right)], points[:, idx(up)] - points[:, idx(body)])
+        for body, (left, right, up) in bodies.items()
+    }
+
+
+def fit_skeleton(points: np.ndarray, skeleton: Skeleton | None = None, canonical_source: bool = False) -> np.ndarray:
+    """Canonical joint positions (T, 21, 3) that follow source points (Z up) with canonical bone lengths.
+
+    ``canonical_source``: the points already are a canonical pose; it is reproduced exactly
+    (no foot levelling).
+    """
     sk = skeleton or canonical()
     idx = sk.index
     legs = []
@@ -207,17 +230,14 @@ def fit_skeleton(points: np.ndarray, skeleton: Skeleton | None = None) -> np.nda
 
     out = np.empty_like(points)
     out[:, 0] = points[:, 0] * scale
-    frames = {}
-    for body, (left, right, up) in _FRAME_BODIES.items():
-        b = idx(body)
-        frames[b] = _frame(points[:, idx(left)] - points[:, idx(right)], points[:, idx(up)] - points[:, b])
+    frames = frame_body_rotations(points, sk, canonical_pose=canonical_source)
     for j in range(1, sk.num_joints):
         p = sk.parents[j]
         if p in frames:
             out[:, j] = out[:, p] + frames[p] @ sk.offsets[j]
         else:
             out[:, j] = out[:, p] + sk.bone_lengths[j] * _unit(points[:, j] - points[:, p])
-    for side in ("left", "right"):
+    for side in ("left", "right") if not canonical_source else ():
         ankle, toe = idx(f"{side}_ankle"), idx(f"{side}_toe")
         out[:, toe] = out[:, ankle] + sk.bone_lengths[toe] * _level_foot(out[:, toe] - out[:, ankle], sk.offsets[toe])
     return out
@@ -271,8 +291,9 @@ def retarget(source: SourceMotion, joint_map: JointMap, fps: float = FPS, proven
     times = np.asarray(times)[first:] if times is not None else np.arange(first, source.num_frames) / source.fps
     if abs(source.fps - fps) > 1e-6 or source.meta.get("times") is not None:
         points = resample(points, times, fps)
-    positions = fit_skeleton(points)
-    positions[..., 2] -= ground_offset(positions)
+    positions = fit_skeleton(points, canonical_source=joint_map.canonical_source)
+    if not joint_map.canonical_source:
+        positions[..., 2] -= ground_offset(positions)
     prov = {
         "source": source.path,
         "format": source.meta.get("format"),

@@ -36,17 +36,12 @@ from hsn_sim import __version__
 from hsn_sim.io.asfamc import read_amc, read_asf
 from hsn_sim.io.bvh import read_bvh
 from hsn_sim.io.deepmimic import _character_from_json, find_character, read_character, read_deepmimic
+from hsn_sim.io.load import SOURCE_MAPS
 from hsn_sim.io.source import MotionFileError, SourceMotion, sniff_format
 from hsn_sim.motion import FPS
-from hsn_sim.retarget import BUILTIN_MAPS, detect_joint_map, load_joint_map, retarget
+from hsn_sim.retarget import detect_joint_map, load_joint_map, retarget
 
 CACHE_VERSION = 1
-SOURCES = {
-    "auto": None,
-    "bandai": ("bandai",),
-    "cmu": ("cmu", "cmu-3dsmax", "cmu-asf"),
-    "deepmimic": ("deepmimic",),
-}
 HELD_OUT_FRACTION = 0.2
 _GENERIC_FOLDERS = {"data", "motions", "motion", "bvh", "amc", "clips", "mocap"}
 _ARCHIVE_SUFFIXES = (".tar.xz", ".tar.gz", ".tgz", ".tar.bz2", ".tar", ".zip")
@@ -169,7 +164,7 @@ class ImportOptions:
 def _choose_map(source: SourceMotion, options: ImportOptions):
     if options.joint_map:
         return load_joint_map(options.joint_map)
-    return detect_joint_map(source, SOURCES[options.source] or BUILTIN_MAPS)
+    return detect_joint_map(source, SOURCE_MAPS[options.source])
 
 
 def _process_bvh(relpath: str, data: bytes, options: ImportOptions, fps: float | None):
@@ -425,8 +420,8 @@ def import_motions(
     """Import a folder, file or archive into ``cache/<name>`` and return what happened."""
     root = Path(root)
     options = options or ImportOptions()
-    if options.source not in SOURCES:
-        raise ValueError(f"unknown source {options.source!r}; choose one of {', '.join(SOURCES)}")
+    if options.source not in SOURCE_MAPS:
+        raise ValueError(f"unknown source {options.source!r}; choose one of {', '.join(SOURCE_MAPS)}")
     if root.is_file():
         kind = sniff_format(root.open("rb").read(1024))
         if kind is None and not root.name.endswith(".csv"):

@@ -1,0 +1,185 @@
+"""``hsn-sim``: the command line. Each command parses its arguments and calls one library function."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from hsn_sim import __version__
+from hsn_sim.paths import CACHE_ENV, DATA_ENV, cache_dir, data_dir
+
+
+def _rich_console():
+    from rich.console import Console
+
+    return Console()
+
+
+def cmd_data_import(args) -> int:
+    from rich.table import Table
+    from tqdm import tqdm
+
+    from hsn_sim.data.dataset import Dataset
+    from hsn_sim.data.importer import ImportOptions, import_motions
+
+    root = Path(args.path) if args.path else data_dir()
+    cache = Path(args.cache) if args.cache else cache_dir()
+    options = ImportOptions(source=args.source, joint_map=args.joint_map, character=args.character, fps_override=args.fps)
+    with tqdm(desc=f"importing {root}", unit=" files", disable=None) as bar:
+        report = import_motions(
+            root, cache, name=args.name, options=options, workers=args.workers, progress=lambda _: bar.update()
+        )
+    console = _rich_console()
+    ds = Dataset.load(cache, [report.name])
+    _print_dataset(console, ds, Table)
+    if report.ignored:
+        table = Table(title="Other files", show_lines=False)
+        table.add_column("file")
+        table.add_column("use")
+        for path, why in report.ignored:
+            table.add_row(path, why)
+        console.print(
+            table
+            if args.verbose
+            else f"{len(report.ignored)} other files (labels, licences, READMEs, characters); --verbose lists them"
+        )
+    for path, error in report.failed:
+        console.print(f"[red]skipped[/red] {path}: {error}")
+    console.print(
+        f"{len(report.clips)} motion files, {sum(c.frames for c in report.clips)} frames imported into {cache / report.name} "
+        f"in {report.seconds:.1f} s; {len(report.failed)} skipped"
+    )
+    return 0
+
+
+def _print_dataset(console, ds, Table) -> None:
+    table = Table(title="Imported motion (30 fps, 120-frame windows, stride 30)")
+    for col in ("group / split", "files", "frames", "minutes", "windows", "too short (files / frames)"):
+        table.add_column(col, justify="right" if col != "group / split" else "left")
+    for key, row in ds.summary().items():
+        table.add_row(
+            key,
+            str(row.get("files", 0)),
+            str(row.get("frames", 0)),
+            f"{row.get('frames', 0) / 30 / 60:.1f}",
+            str(row.get("windows", 0)),
+            f"{row.get('too_short_files', 0)} / {row.get('too_short_frames', 0)}",
+        )
+    console.print(table)
+    for key in ("content", "style"):
+        counts = ds.label_counts(key)
+        if counts:
+            t = Table(title=f"Files per {key} (train / held out)")
+            t.add_column(key)
+            t.add_column("train", justify="right")
+            t.add_column("held out", justify="right")
+            for label, c in counts.items():
+                t.add_row(label, str(c.get("train", 0)), str(c.get("held_out", 0)))
+            console.print(t)
+
+
+def cmd_data_info(args) -> int:
+    from rich.table import Table
+
+    from hsn_sim.data.dataset import Dataset, list_imports
+
+    cache = Path(args.cache) if args.cache else cache_dir()
+    names = list_imports(cache)
+    console = _rich_console()
+    if not names:
+        console.print(f"No imported data in {cache}. Run 'hsn-sim data import PATH' (or set {DATA_ENV} and run it without PATH).")
+        return 1
+    console.print(f"Cache: {cache} (imports: {', '.join(names)})")
+    _print_dataset(console, Dataset.load(cache, names), Table)
+    return 0
+
+
+def cmd_data_download(args) -> int:
+    from tqdm import tqdm
+
+    from hsn_sim.data.download import DATASETS, Resource, download
+
+    resources = [Resource(args.url, sha256=args.sha256)] if args.url else DATASETS[args.dataset]
+    dest = Path(args.dest) if args.dest else data_dir() / args.dataset
+    for res in resources:
+        with tqdm(desc=res.filename, unit="B", unit_scale=True) as bar:
+
+            def progress(done, total, bar=bar):
+                bar.total = total
+                bar.n = done
+                bar.refresh()
+
+            path = download(res, dest, progress=progress)
+        print(f"{path} ({path.stat().st_size} bytes). Import it with: hsn-sim data import {path}")
+    return 0
+
+
+def cmd_data_preview(args) -> int:
+    from hsn_sim.io.load import load_motion
+    from hsn_sim.viz.preview import preview_strip
+
+    motion = load_motion(args.file, source=args.source, joint_map=args.joint_map, fps=args.fps, character=args.character)
+    out = preview_strip(motion, args.output, frames=args.frames)
+    print(f"{out}: {args.frames} frames of {motion}")
+    return 0
+
+
+def _add_motion_source_args(p) -> None:
+    p.add_argument(
+        "--source", default="auto", choices=["auto", "bandai", "cmu", "deepmimic"], help="skeleton family (default: recognised)"
+    )
+    p.add_argument("--joint-map", help="JSON joint map for a skeleton without a built-in map")
+    p.add_argument("--character", help="DeepMimic character file (humanoid3d*.txt or pybullet's humanoid.urdf)")
+    p.add_argument("--fps", type=float, help="frame rate of the source, overriding its header")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="hsn-sim", description="Hierarchical style-based motion synthesis in MuJoCo physics.")
+    parser.add_argument("--version", action="version", version=f"hsn_sim {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    data = sub.add_parser("data", help="motion-capture data: import, info, download, preview").add_subparsers(
+        dest="data_command", required=True
+    )
+    p = data.add_parser("import", help="import a folder, file or archive of motion capture into the cache")
+    p.add_argument("path", nargs="?", help=f"folder, file, .zip or .tar.* archive (default: ${DATA_ENV} or the user data folder)")
+    _add_motion_source_args(p)
+    p.add_argument("--name", help="name of the import in the cache (default: the folder or archive name)")
+    p.add_argument("--cache", help=f"cache folder (default: ${CACHE_ENV} or the user cache folder)")
+    p.add_argument("--workers", type=int, help="parallel parsing processes (default: 2)")
+    p.add_argument("-v", "--verbose", action="store_true", help="list every non-motion file and how it was used")
+    p.set_defaults(func=cmd_data_import)
+
+    p = data.add_parser("info", help="what is in the cache")
+    p.add_argument("--cache", help=f"cache folder (default: ${CACHE_ENV} or the user cache folder)")
+    p.set_defaults(func=cmd_data_info)
+
+    p = data.add_parser("download", help="download a public dataset (resumable, checked)")
+    p.add_argument("dataset", choices=["bandai", "cmu"])
+    p.add_argument("--url", help="download this URL instead of the known location")
+    p.add_argument("--sha256", help="expected SHA-256 of the file given by --url")
+    p.add_argument("--dest", help=f"folder to write to (default: ${DATA_ENV}/<dataset>)")
+    p.set_defaults(func=cmd_data_download)
+
+    p = data.add_parser("preview", help="stick-figure strip of a motion file as a PNG")
+    p.add_argument("file")
+    p.add_argument("-o", "--output", required=True)
+    p.add_argument("--frames", type=int, default=8)
+    _add_motion_source_args(p)
+    p.set_defaults(func=cmd_data_preview)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ValueError, KeyError, FileNotFoundError, RuntimeError) as exc:
+        message = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
+        print(f"hsn-sim: error: {message}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
