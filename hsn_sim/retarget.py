@@ -173,11 +173,19 @@ def to_z_up(points: np.ndarray, up_axis: str) -> np.ndarray:
     return np.stack([points[..., 0], -points[..., 2], points[..., 1]], axis=-1)
 
 
-def resample(points: np.ndarray, times: np.ndarray, fps: float) -> np.ndarray:
-    """Linear interpolation of (T, ...) samples taken at ``times`` onto a uniform grid at ``fps``."""
+def resample(points: np.ndarray, times: np.ndarray, fps: float, loop: bool = False) -> np.ndarray:
+    """Linear interpolation of (T, ...) samples taken at ``times`` onto a uniform grid at ``fps``.
+
+    A looping clip keeps its last frame (the wrap-around pose): its grid is stretched by less
+    than half a frame so that a whole number of frames spans the cycle.
+    """
     duration = times[-1] - times[0]
-    n = int(np.floor(duration * fps + 1e-6)) + 1
-    grid = times[0] + np.arange(n) / fps
+    if loop:
+        steps = max(int(round(duration * fps)), 1)
+        grid = times[0] + np.arange(steps + 1) * (duration / steps)
+    else:
+        grid = times[0] + np.arange(int(np.floor(duration * fps + 1e-6)) + 1) / fps
+    n = len(grid)
     if len(times) == 1:
         return points.copy()
     flat = points.reshape(points.shape[0], -1)
@@ -290,7 +298,7 @@ def retarget(source: SourceMotion, joint_map: JointMap, fps: float = FPS, proven
     times = source.meta.get("times")
     times = np.asarray(times)[first:] if times is not None else np.arange(first, source.num_frames) / source.fps
     if abs(source.fps - fps) > 1e-6 or source.meta.get("times") is not None:
-        points = resample(points, times, fps)
+        points = resample(points, times, fps, loop=source.loop)
     positions = fit_skeleton(points, canonical_source=joint_map.canonical_source)
     if not joint_map.canonical_source:
         positions[..., 2] -= ground_offset(positions)

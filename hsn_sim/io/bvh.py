@@ -114,7 +114,7 @@ def _parse_hierarchy(lines: list[str], path: str) -> tuple[list[_Joint], int]:
 def _header_value(lines: list[str], i: int, label: str, path: str) -> str:
     if i >= len(lines):
         raise MotionFileError(path, f"file ends before {label!r} (truncated MOTION section)", line=i)
-    line = lines[i].strip()
+    line = " ".join(lines[i].split())  # tabs or runs of spaces inside 'Frame Time:'
     if not line.startswith(label):
         raise MotionFileError(path, f"expected {label!r}, found {line[:40]!r}", line=i + 1)
     return line[len(label) :].strip()

@@ -61,7 +61,7 @@ def _character_from_json(path: str, text: str) -> Character:
 
 def _character_from_urdf(path: str, text: str, scale: float = URDF_SCALE) -> Character:
     try:
-        robot = ET.fromstring(text)
+        robot = ET.fromstring(text.strip().rstrip("\x00"))  # pybullet's copy ends in a NUL byte
     except ET.ParseError as exc:
         raise MotionFileError(path, f"invalid URDF: {exc}") from None
     child_of = {}
