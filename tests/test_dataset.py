@@ -118,3 +118,23 @@ def test_bandai2_archive_imports_directly(mocap, tmp_path):
     report = import_motions(mocap / "bandai-namco-2.tar.xz", tmp_path / "cache")
     assert len(report.clips) == 2346 and not report.failed
     assert all(c.style and c.content for c in report.clips)
+
+
+def test_cmu_trial_list_sets_the_true_frame_rate_and_amc_imports(tmp_path, mocap):
+    from tests.test_asfamc import ASF, amc_text
+
+    folder = tmp_path / "cmu"
+    folder.mkdir()
+    # a real CMU file whose header claims 120 fps, listed by the trial list as captured at 60
+    (folder / "33_01.bvh").write_bytes((mocap / "cmu-bvh" / "02_01.bvh").read_bytes())
+    (folder / "cmu_trials.csv").write_text(
+        '"Subject","Trial #","Motion Description","framerate","Frames 60fps","Status","Worked on by"\n33,1,"football - throw",60,,,\n'
+    )
+    (folder / "33.asf").write_text(ASF)
+    (folder / "33_02.amc").write_text(amc_text())
+    report = import_motions(folder, tmp_path / "cache", workers=1)
+    (clip,) = report.clips
+    assert clip.source_fps == 60.0 and clip.description == "football - throw"
+    assert clip.frames == 343 // 2 + 1  # 343 frames after the T-pose, at 60 fps, every other one
+    (failed,) = report.failed  # the toy ASF skeleton was found and read, and maps to no human skeleton
+    assert failed[0] == "cmu/33_02.amc" and "no built-in joint map fits" in failed[1]
