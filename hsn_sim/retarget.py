@@ -245,9 +245,11 @@ def fit_skeleton(points: np.ndarray, skeleton: Skeleton | None = None, canonical
             out[:, j] = out[:, p] + frames[p] @ sk.offsets[j]
         else:
             out[:, j] = out[:, p] + sk.bone_lengths[j] * _unit(points[:, j] - points[:, p])
+    pelvis_left = frames[0][:, :, 1]
     for side in ("left", "right") if not canonical_source else ():
         ankle, toe = idx(f"{side}_ankle"), idx(f"{side}_toe")
-        out[:, toe] = out[:, ankle] + sk.bone_lengths[toe] * _level_foot(out[:, toe] - out[:, ankle], sk.offsets[toe])
+        foot = _level_foot(out[:, toe] - out[:, ankle], sk.offsets[toe], pelvis_left)
+        out[:, toe] = out[:, ankle] + sk.bone_lengths[toe] * foot
     return out
 
 
@@ -255,24 +257,26 @@ def _pitch(v: np.ndarray) -> np.ndarray:
     return np.arctan2(v[..., 2], np.linalg.norm(v[..., :2], axis=-1))
 
 
-def _level_foot(foot: np.ndarray, rest: np.ndarray, stance_fraction: float = 0.2, max_correction: float = 0.5) -> np.ndarray:
-    """Ankle-to-toe directions re-pitched so that the foot is flat when planted.
+def _level_foot(foot: np.ndarray, rest: np.ndarray, left: np.ndarray, stance_fraction: float = 0.2, max_correction: float = 0.5) -> np.ndarray:
+    """Unit ankle-to-toe directions re-pitched so that the foot is flat when planted.
 
-    Source skeletons place the ankle and the ball of the foot at different heights above the
-    sole than the canonical foot, so the same foot pose has another pitch. The correction is
-    one angle per foot and clip: the canonical rest pitch minus the median source pitch over
-    the frames in which the foot moves least (the stance), clamped to +-0.5 rad.
+    Source skeletons place the ankle and the ball of the foot at other heights above the sole
+    than the canonical foot, so the same foot pose has another pitch. The correction is one angle
+    per foot and clip: the canonical rest pitch minus the median source pitch over the frames in
+    which the foot turns least (the stance), clamped to +-0.5 rad. It turns the foot about the
+    pelvis' left-right axis (made perpendicular to the foot), which stays defined when the foot
+    points straight down.
     """
+    foot = _unit(foot)
     if len(foot) < 2:
-        return _unit(foot)
-    speed = np.linalg.norm(np.diff(foot, axis=0), axis=-1)  # foot direction change, a proxy for foot motion
-    speed = np.concatenate([speed[:1], speed])
-    stance = speed <= np.quantile(speed, stance_fraction)
-    correction = np.clip(_pitch(rest) - np.median(_pitch(foot[stance])), -max_correction, max_correction)
-    horizontal = np.maximum(np.linalg.norm(foot[:, :2], axis=-1), 1e-9)
-    pitch = _pitch(foot) + correction
-    heading = foot[:, :2] / horizontal[:, None]
-    return np.concatenate([heading * np.cos(pitch)[:, None], np.sin(pitch)[:, None]], axis=-1)
+        return foot
+    turn = np.linalg.norm(np.diff(foot, axis=0), axis=-1)
+    turn = np.concatenate([turn[:1], turn])
+    stance = turn <= np.quantile(turn, stance_fraction)
+    correction = float(np.clip(_pitch(rest) - np.median(_pitch(foot[stance])), -max_correction, max_correction))
+    axis = _unit(left - np.sum(left * foot, axis=-1, keepdims=True) * foot)
+    # turning by -correction about the left axis raises the toe by +correction (Rodrigues, axis perpendicular to foot)
+    return foot * np.cos(correction) + np.cross(-axis, foot) * np.sin(correction)
 
 
 def ground_offset(positions: np.ndarray, skeleton: Skeleton | None = None) -> float:

@@ -1,0 +1,1 @@
+"""The MuJoCo humanoid: model loading, inverse kinematics, reference trajectories."""

@@ -1,0 +1,237 @@
+"""Inverse kinematics: canonical joint positions to the humanoid's generalized coordinates.
+
+The humanoid's body tree is the canonical skeleton, so for a pose within the joint limits the
+solution is geometric and exact, and it is computed for all frames at once (tens of thousands of
+frames per second):
+
+- pelvis and chest: full orientation from their three children (as retargeting built them);
+- upper arm / thigh: bone direction plus the elbow / knee hinge axis, which is normal to the
+  plane of the limb; when the limb is nearly straight that plane is undefined and the axis
+  blends continuously into the least-twisted one, so the twist never jumps;
+- foot: ankle-to-toe direction with no roll (the foot's side axis stays horizontal) while the
+  foot is near level, turning with the knee's axis as the foot approaches vertical;
+- spine, neck, clavicles: the least rotation that points the bone at its child;
+- each body's rotation relative to its actual (already limited) parent is split into its
+  hinges' angles (see :meth:`Retargeter._hinge_angles`: no 2 pi jumps, the Euler solution
+  that fits the joint ranges) and clipped to the joint ranges.
+
+Where a limit clips a pose, the residual grows; :meth:`Retargeter.solve` then refines those
+frames with mink (a QP-based differential IK that respects the joint limits), warm-started from
+the geometric solution.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from hsn_sim.io.export import _min_rotation
+from hsn_sim.retarget import frame_body_rotations
+from hsn_sim.sim.model import Humanoid, load_humanoid
+
+FOOT_SIDE_BLEND = 0.3  # weight of the knee axis in the foot's side axis
+STRAIGHT_BLEND = 0.02
+HYPEREXTENSION_BEND = 0.15  # sin of a bend that a knee or elbow can only reach by flexing  # sin of the bend below which a limb's hinge axis follows its least-twisted place
+REFINE_TOLERANCE = 0.01  # m: frames with a larger joint residual are refined numerically
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
+
+
+def _frame_from(u: np.ndarray, v: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(T, 3, 3) rotations taking the orthonormal local pair (u, v) to the world pair (a, b) (T, 3)."""
+    local = np.stack([u, v, np.cross(u, v)], axis=-1)  # (3, 3)
+    world = np.stack([a, b, np.cross(a, b)], axis=-1)  # (T, 3, 3)
+    return world @ local.T
+
+
+@dataclass
+class IKResult:
+    qpos: np.ndarray  # (T, nq)
+    residuals: np.ndarray  # (T, 21) m, distance of each joint centre from its target
+    refined_frames: int
+
+
+class Retargeter:
+    """Geometric IK with numerical refinement; one instance per model, reusable across motions."""
+
+    def __init__(self, humanoid: Humanoid | None = None):
+        self.humanoid = humanoid or load_humanoid()
+        h = self.humanoid
+        sk = h.skeleton
+        self.data = mujoco.MjData(h.model)
+        self._plan = []  # (body, kind, extra) in tree order
+        for j in range(1, sk.num_joints):
+            hinges = h.hinges_of(j)
+            if not hinges:
+                continue
+            kids = sk.children[j]
+            if j in (sk.index("chest"),):
+                kind = "frame"
+            elif any(len(h.hinges_of(c)) == 1 for c in kids):
+                kind = "limb"  # shoulder, hip: the child is a one-hinge elbow or knee
+            elif len(hinges) == 1:
+                kind = "hinge_child"  # elbow, knee: shares the axis found for its parent
+            elif "ankle" in sk.names[j]:
+                kind = "foot"
+            else:
+                kind = "point"
+            self._plan.append((j, kind, hinges))
+        self._euler = {j: self._euler_sequence(hinges) for j, _, hinges in self._plan}
+
+    @staticmethod
+    def _euler_sequence(hinges) -> tuple[str, np.ndarray]:
+        """Intrinsic Euler letters of the hinges (padded to three) and the sign of each hinge axis."""
+        letters, signs = "", []
+        for hinge in hinges:
+            k = int(np.argmax(np.abs(hinge.axis)))
+            if not np.isclose(abs(hinge.axis[k]), 1.0):
+                raise ValueError(f"hinge {hinge.name!r} is not about a body axis; the geometric IK needs coordinate axes")
+            letters += "XYZ"[k]
+            signs.append(np.sign(hinge.axis[k]))
+        for pad in "XYZ":
+            if len(letters) == 3:
+                break
+            if pad not in letters:
+                letters += pad
+        return letters, np.array(signs)
+
+    def geometric(self, positions: np.ndarray) -> np.ndarray:
+        """(T, nq) generalized coordinates for canonical joint positions (T, 21, 3)."""
+        h, sk = self.humanoid, self.humanoid.skeleton
+        T = positions.shape[0]
+        qpos = np.zeros((T, h.nq))
+        frames = frame_body_rotations(positions, sk, canonical_pose=True)
+        pelvis = frames[0]
+        qpos[:, 0:3] = positions[:, 0]
+        quat = Rotation.from_matrix(pelvis).as_quat()[:, [3, 0, 1, 2]]  # w, x, y, z
+        flips = np.cumprod(np.where(np.sum(quat[1:] * quat[:-1], axis=1) < 0, -1.0, 1.0))
+        quat[1:] *= flips[:, None]  # keep the quaternion continuous in time
+        qpos[:, 3:7] = quat
+        world = {0: pelvis}
+        limb_axis: dict[int, np.ndarray] = {}
+        for j, kind, hinges in self._plan:
+            parent = world[sk.parents[j]]
+            if kind == "frame":
+                desired = frames[j]
+            elif kind == "limb":
+                (c,) = sk.children[j]
+                (g,) = sk.children[c]
+                u = _unit(sk.offsets[c])
+                d1 = _unit(positions[:, c] - positions[:, j])
+                d2 = _unit(positions[:, g] - positions[:, c])
+                v = h.hinges_of(c)[0].axis
+                least = _min_rotation(parent @ u, d1) @ parent
+                default = least @ v
+                bend = np.cross(d1, d2)
+                sign = np.where(np.sum(bend * default, axis=-1, keepdims=True) < 0, -1.0, 1.0)
+                if h.hinges_of(c)[0].range[0] >= -0.1:
+                    # a hinge that cannot hyperextend: a clear bend against the least-twisted axis is a
+                    # bend the other way round (the limb turned about itself), not a hyperextension
+                    sign = np.where(np.linalg.norm(bend, axis=-1, keepdims=True) > HYPEREXTENSION_BEND, 1.0, sign)
+                axis = _unit(sign * bend + STRAIGHT_BLEND * default)
+                axis = _unit(axis - np.sum(axis * d1, axis=-1, keepdims=True) * d1)
+                limb_axis[c] = axis
+                desired = _frame_from(u, v, d1, axis)
+            elif kind == "hinge_child":
+                (c,) = sk.children[j]
+                desired = _frame_from(_unit(sk.offsets[c]), hinges[0].axis, _unit(positions[:, c] - positions[:, j]), limb_axis[j])
+            elif kind == "foot":
+                (c,) = sk.children[j]
+                f = _unit(positions[:, c] - positions[:, j])
+                # no roll (side axis horizontal) where the foot is near level; the knee's axis takes over
+                # as the foot turns towards vertical, where "horizontal" stops being defined
+                knee_axis = limb_axis[sk.parents[j]]
+                level = np.cross(np.array([0.0, 0.0, 1.0]), f)
+                level *= np.where(np.sum(level * knee_axis, axis=-1, keepdims=True) < 0, -1.0, 1.0)  # a foot past vertical
+                side = level + FOOT_SIDE_BLEND * knee_axis
+                side = _unit(side - np.sum(side * f, axis=-1, keepdims=True) * f)
+                desired = _frame_from(_unit(sk.offsets[c]), np.array([0.0, 1.0, 0.0]), f, side)
+            else:  # point
+                (c,) = sk.children[j]
+                desired = _min_rotation(parent @ _unit(sk.offsets[c]), _unit(positions[:, c] - positions[:, j])) @ parent
+            local = np.swapaxes(parent, 1, 2) @ desired
+            angles = self._hinge_angles(local, j, hinges)
+            actual = np.broadcast_to(np.eye(3), (T, 3, 3)).copy()
+            for k, hinge in enumerate(hinges):
+                qpos[:, hinge.qpos] = angles[:, k]
+                actual = actual @ Rotation.from_rotvec(angles[:, k, None] * hinge.axis).as_matrix()
+            world[j] = parent @ actual
+        return qpos
+
+    def _hinge_angles(self, local: np.ndarray, j: int, hinges) -> np.ndarray:
+        """(T, n) hinge angles, within the joint ranges, that best reproduce local rotations (T, 3, 3).
+
+        Three hinges are Euler angles, which have two solutions, (a, b, c) and
+        (a + pi, pi - b, c + pi): the one that needs less clipping is taken, so that a pose past
+        the middle hinge's quarter turn (an arm raised sideways above the shoulder) is not
+        turned inside out. Every angle is expressed within pi of its range's centre, so the
+        same rotation always gives the same angle (no 2 pi jumps), then clipped to the range.
+        """
+        letters, signs = self._euler[j]
+        n = len(hinges)
+        lo = np.array([h.range[0] for h in hinges])
+        hi = np.array([h.range[1] for h in hinges])
+        centre = (lo + hi) / 2
+        euler = Rotation.from_matrix(local).as_euler(letters)
+        branches = [euler]
+        if n == 3:
+            branches.append(np.stack([euler[:, 0] + np.pi, np.pi - euler[:, 1], euler[:, 2] + np.pi], axis=1))
+        best, best_violation = None, None
+        for branch in branches:
+            angles = branch[:, :n] * signs
+            angles = centre + (angles - centre + np.pi) % (2 * np.pi) - np.pi
+            violation = np.sum(np.maximum(lo - angles, 0) + np.maximum(angles - hi, 0), axis=1)
+            if best is None:
+                best, best_violation = angles, violation
+            else:
+                better = violation < best_violation - 1e-9
+                best = np.where(better[:, None], angles, best)
+                best_violation = np.minimum(violation, best_violation)
+        return np.clip(best, lo, hi)
+
+    def joint_positions(self, qpos: np.ndarray) -> np.ndarray:
+        """(T, 21, 3) joint centres of the humanoid at each configuration (MuJoCo forward kinematics)."""
+        m, d, sites = self.humanoid.model, self.data, self.humanoid.site_ids
+        out = np.empty((len(qpos), len(sites), 3))
+        for t, q in enumerate(qpos):
+            d.qpos[:] = q
+            mujoco.mj_kinematics(m, d)
+            out[t] = d.site_xpos[sites]
+        return out
+
+    def solve(self, positions: np.ndarray, refine: bool = True, tolerance: float = REFINE_TOLERANCE) -> IKResult:
+        qpos = self.geometric(positions)
+        residuals = np.linalg.norm(self.joint_positions(qpos) - positions, axis=-1)
+        bad = np.flatnonzero(residuals.max(axis=1) > tolerance) if refine else np.array([], int)
+        if len(bad):
+            refined = self._refine(positions[bad], qpos[bad])
+            after = np.linalg.norm(self.joint_positions(refined) - positions[bad], axis=-1)
+            better = after.max(axis=1) < residuals[bad].max(axis=1)  # keep the refinement only where it helped
+            qpos[bad[better]] = refined[better]
+            residuals[bad[better]] = after[better]
+        return IKResult(qpos=qpos, residuals=residuals, refined_frames=len(bad))
+
+    def _refine(self, targets: np.ndarray, start: np.ndarray, iterations: int = 4) -> np.ndarray:
+        import mink
+
+        h = self.humanoid
+        sk = h.skeleton
+        config = mink.Configuration(h.model)
+        tasks = [mink.FrameTask(n, "site", position_cost=1.0, orientation_cost=0.0) for n in sk.names]
+        limits = [mink.ConfigurationLimit(h.model)]
+        dt = 0.1
+        out = start.copy()
+        for k, target in enumerate(targets):
+            config.update(start[k])  # warm start: the geometric solution, limits already applied
+            for task, p in zip(tasks, target, strict=True):
+                task.set_target(mink.SE3.from_translation(p))
+            for _ in range(iterations):
+                vel = mink.solve_ik(config, tasks, dt, solver="daqp", damping=1e-4, limits=limits)
+                config.integrate_inplace(vel, dt)
+            out[k] = config.q
+        return out
