@@ -23,7 +23,7 @@
   MASSES: 68.1 kg in all, by Dempster's segment fractions (Winter, Table 4.1): pelvis 14.2 %,
   abdomen 13.9 %, thorax 21.6 % (less 1 kg for the clavicles), head and neck 8.1 %, upper arm
   2.8 %, forearm 1.6 %, hand 0.6 %, thigh 10 %, shank 4.65 %, foot 1.45 %. Inertias follow from
-  the geoms (capsules for the trunk and limbs, a sphere for the head, boxes for hands and feet).
+  the geoms (capsules for the trunk and limbs, a sphere for the head, boxes for hands and feet, palms facing the thighs).
 
   JOINTS: hinges named <body>_<motion>, each positive in the anatomical direction named
   (flex = flexion, abd = abduction, rot = internal rotation, bend = lateral bend to the left,
@@ -112,19 +112,19 @@
       <freejoint name="root"/>
       <camera name="track" mode="trackcom" pos="0 -3.6 0.5" xyaxes="1 0 0 0 0.14 1"/>
       <site name="pelvis"/>
-      <geom name="pelvis" type="capsule" fromto="0 -0.07 -0.02 0 0.07 -0.02" size="0.095" mass="9.7"/>
+      <geom name="pelvis" type="capsule" fromto="0 -0.06 -0.02 0 0.06 -0.02" size="0.09" mass="9.7"/>
       <body name="spine" pos="0 0 0.11">
         <joint name="spine_bend" axis="1 0 0" range="-0.5 0.5"/>
         <joint name="spine_flex" axis="0 1 0" range="-0.5 0.8"/>
         <joint name="spine_twist" axis="0 0 1" range="-0.6 0.6"/>
         <site name="spine"/>
-        <geom name="abdomen" type="capsule" fromto="0 -0.07 0.06 0 0.07 0.06" size="0.085" mass="9.5"/>
+        <geom name="abdomen" type="capsule" fromto="0 -0.05 0.06 0 0.05 0.06" size="0.085" mass="9.5"/>
         <body name="chest" pos="0 0 0.15">
           <joint name="chest_bend" axis="1 0 0" range="-0.5 0.5"/>
           <joint name="chest_flex" axis="0 1 0" range="-0.5 0.8"/>
           <joint name="chest_twist" axis="0 0 1" range="-0.6 0.6"/>
           <site name="chest"/>
-          <geom name="thorax" type="capsule" fromto="0 -0.08 0.09 0 0.08 0.09" size="0.115" mass="13.7"/>
+          <geom name="thorax" type="capsule" fromto="0 -0.035 0.09 0 0.035 0.09" size="0.105" mass="13.7"/>
           <body name="neck" pos="0 0 0.21">
             <joint name="neck_bend" axis="1 0 0" range="-0.7 0.7"/>
             <joint name="neck_flex" axis="0 1 0" range="-0.8 0.9"/>
@@ -153,7 +153,7 @@
                 <geom name="left_forearm" type="capsule" fromto="0 0 -0.02 0 0 -0.22" size="0.038" mass="1.1" material="limb_left"/>
                 <body name="left_wrist" pos="0 0 -0.248">
                   <site name="left_wrist"/>
-                  <geom name="left_hand" type="box" pos="0 0 -0.08" size="0.02 0.045 0.075" mass="0.4" material="limb_left"/>
+                  <geom name="left_hand" type="box" pos="0 0 -0.08" size="0.045 0.015 0.075" mass="0.4" material="limb_left"/>
                 </body>
               </body>
             </body>
@@ -175,7 +175,7 @@
                 <geom name="right_forearm" type="capsule" fromto="0 0 -0.02 0 0 -0.22" size="0.038" mass="1.1" material="limb_right"/>
                 <body name="right_wrist" pos="0 0 -0.248">
                   <site name="right_wrist"/>
-                  <geom name="right_hand" type="box" pos="0 0 -0.08" size="0.02 0.045 0.075" mass="0.4" material="limb_right"/>
+                  <geom name="right_hand" type="box" pos="0 0 -0.08" size="0.045 0.015 0.075" mass="0.4" material="limb_right"/>
                 </body>
               </body>
             </body>

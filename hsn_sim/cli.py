@@ -125,6 +125,39 @@ def cmd_data_preview(args) -> int:
     return 0
 
 
+def load_reference(path: str, args):
+    """A ReferenceTrajectory from a saved one, or any motion file retargeted with IK; also its joint positions."""
+    from hsn_sim.io.load import load_motion
+    from hsn_sim.sim.reference import ReferenceTrajectory, is_reference_file
+
+    if path.endswith(".npz") and is_reference_file(path):
+        ref = ReferenceTrajectory.load(path)
+        return ref, ref.body_positions
+    motion = load_motion(path, source=args.source, joint_map=args.joint_map, fps=args.fps, character=args.character)
+    return ReferenceTrajectory.from_motion(motion), motion.positions
+
+
+def cmd_play(args) -> int:
+    from hsn_sim.viz.render import NoDisplayError, VideoSettings, has_display, play_in_viewer, write_video
+
+    if not args.video and not has_display():
+        raise NoDisplayError(
+            "no display (DISPLAY is not set), so the interactive viewer cannot open; "
+            f"render a video instead: hsn-sim play {args.file} --video out.mp4"
+        )
+    ref, joints = load_reference(args.file, args)
+    if args.save_reference:
+        ref.save(args.save_reference)
+    if args.video:
+        width, height = (int(v) for v in args.size.lower().split("x"))
+        settings = VideoSettings(width=width, height=height, camera=args.camera, quality=args.quality)
+        out = write_video(ref, args.video, ghost=joints, ghost_mode=args.ghost, settings=settings)
+        print(f"{out}: {len(ref)} frames at {ref.fps:g} fps ({ref.duration:.1f} s), {width}x{height}, camera {args.camera}")
+    else:
+        play_in_viewer(ref, ghost=joints, ghost_mode=args.ghost, loop=not args.once)
+    return 0
+
+
 def _add_motion_source_args(p) -> None:
     p.add_argument(
         "--source", default="auto", choices=["auto", "bandai", "cmu", "deepmimic"], help="skeleton family (default: recognised)"
@@ -168,6 +201,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frames", type=int, default=8)
     _add_motion_source_args(p)
     p.set_defaults(func=cmd_data_preview)
+
+    p = sub.add_parser("play", help="play a motion on the humanoid (viewer, or --video to render an mp4)")
+    p.add_argument("file", help="Motion or ReferenceTrajectory (.npz), BVH, AMC or DeepMimic clip")
+    p.add_argument("--video", help="render offscreen to this mp4 instead of opening the viewer")
+    p.add_argument(
+        "--ghost", default="over", choices=["none", "over", "beside"], help="draw the source joints as a skeleton (default: over)"
+    )
+    p.add_argument("--camera", default="track", help="track (follows the pelvis) or fixed")
+    p.add_argument("--size", default="640x480", help="video size WxH, multiples of 16")
+    p.add_argument("--quality", default="fast", choices=["fast", "high"], help="high: shadows, reflections, anti-aliasing (slow)")
+    p.add_argument("--once", action="store_true", help="viewer: stop at the end instead of looping")
+    p.add_argument("--save-reference", help="also save the retargeted ReferenceTrajectory (.npz)")
+    _add_motion_source_args(p)
+    p.set_defaults(func=cmd_play)
     return parser
 
 

@@ -108,7 +108,7 @@ class Motion:
 
     def __init__(self, positions: np.ndarray, fps: float = FPS, provenance: dict | None = None, skeleton: Skeleton | None = None):
         self.skeleton = skeleton or canonical()
-        positions = np.asarray(positions, dtype=np.float64)
+        positions = np.array(positions, dtype=np.float64)  # a copy: the motion owns its (read-only) frames
         check_positions(positions, self.skeleton, (provenance or {}).get("source", "motion"))
         if not fps > 0:
             raise MotionError(f"fps must be positive, got {fps}")

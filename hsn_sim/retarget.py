@@ -257,7 +257,9 @@ def _pitch(v: np.ndarray) -> np.ndarray:
     return np.arctan2(v[..., 2], np.linalg.norm(v[..., :2], axis=-1))
 
 
-def _level_foot(foot: np.ndarray, rest: np.ndarray, left: np.ndarray, stance_fraction: float = 0.2, max_correction: float = 0.5) -> np.ndarray:
+def _level_foot(
+    foot: np.ndarray, rest: np.ndarray, left: np.ndarray, stance_fraction: float = 0.2, max_correction: float = 0.5
+) -> np.ndarray:
     """Unit ankle-to-toe directions re-pitched so that the foot is flat when planted.
 
     Source skeletons place the ankle and the ball of the foot at other heights above the sole

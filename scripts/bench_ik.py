@@ -53,7 +53,11 @@ def main() -> None:
         "per_joint_mean_mm": {n: round(float(v) * 1000, 2) for n, v in zip(names, r.mean(0), strict=True)},
         "per_joint_p95_mm": {n: round(float(v) * 1000, 2) for n, v in zip(names, np.percentile(r, 95, axis=0), strict=True)},
         "per_group": {
-            g: {"frames": int((groups == g).sum()), "mean_mm": float(r[groups == g].mean() * 1000), "p95_mm": float(np.percentile(r[groups == g], 95) * 1000)}
+            g: {
+                "frames": int((groups == g).sum()),
+                "mean_mm": float(r[groups == g].mean() * 1000),
+                "p95_mm": float(np.percentile(r[groups == g], 95) * 1000),
+            }
             for g in sorted(set(groups))
         },
     }

@@ -32,7 +32,7 @@ from hsn_sim.io.export import _min_rotation
 from hsn_sim.retarget import frame_body_rotations
 from hsn_sim.sim.model import Humanoid, load_humanoid
 
-FOOT_SIDE_BLEND = 0.3  # weight of the knee axis in the foot's side axis
+FOOT_LEVEL, FOOT_STEEP = 0.9, 0.5  # cosines of the foot pitch: below FOOT_LEVEL the foot's side axis turns to the knee's
 STRAIGHT_BLEND = 0.02
 HYPEREXTENSION_BEND = 0.15  # sin of a bend that a knee or elbow can only reach by flexing  # sin of the bend below which a limb's hinge axis follows its least-twisted place
 REFINE_TOLERANCE = 0.01  # m: frames with a larger joint residual are refined numerically
@@ -139,16 +139,19 @@ class Retargeter:
                 desired = _frame_from(u, v, d1, axis)
             elif kind == "hinge_child":
                 (c,) = sk.children[j]
-                desired = _frame_from(_unit(sk.offsets[c]), hinges[0].axis, _unit(positions[:, c] - positions[:, j]), limb_axis[j])
+                desired = _frame_from(
+                    _unit(sk.offsets[c]), hinges[0].axis, _unit(positions[:, c] - positions[:, j]), limb_axis[j]
+                )
             elif kind == "foot":
                 (c,) = sk.children[j]
                 f = _unit(positions[:, c] - positions[:, j])
                 # no roll (side axis horizontal) where the foot is near level; the knee's axis takes over
                 # as the foot turns towards vertical, where "horizontal" stops being defined
                 knee_axis = limb_axis[sk.parents[j]]
-                level = np.cross(np.array([0.0, 0.0, 1.0]), f)
+                level = np.cross(np.array([0.0, 0.0, 1.0]), f)  # its length is the cosine of the foot's pitch
                 level *= np.where(np.sum(level * knee_axis, axis=-1, keepdims=True) < 0, -1.0, 1.0)  # a foot past vertical
-                side = level + FOOT_SIDE_BLEND * knee_axis
+                w = np.clip((np.linalg.norm(level, axis=-1, keepdims=True) - FOOT_STEEP) / (FOOT_LEVEL - FOOT_STEEP), 0.0, 1.0)
+                side = w * _unit(level) + (1 - w) * knee_axis
                 side = _unit(side - np.sum(side * f, axis=-1, keepdims=True) * f)
                 desired = _frame_from(_unit(sk.offsets[c]), np.array([0.0, 1.0, 0.0]), f, side)
             else:  # point

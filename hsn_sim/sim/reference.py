@@ -56,7 +56,15 @@ class ReferenceTrajectory:
         return len(self) / self.fps
 
     @classmethod
-    def from_qpos(cls, qpos: np.ndarray, fps: float, contacts: np.ndarray, residuals: np.ndarray, provenance: dict | None = None, humanoid: Humanoid | None = None) -> ReferenceTrajectory:
+    def from_qpos(
+        cls,
+        qpos: np.ndarray,
+        fps: float,
+        contacts: np.ndarray,
+        residuals: np.ndarray,
+        provenance: dict | None = None,
+        humanoid: Humanoid | None = None,
+    ) -> ReferenceTrajectory:
         h = humanoid or load_humanoid()
         data = mujoco.MjData(h.model)
         T = len(qpos)
@@ -138,7 +146,9 @@ class ReferenceTrajectory:
         if ref.qpos.shape[1] != h.nq:
             raise ValueError(f"{path}: made for a model with nq={ref.qpos.shape[1]}, this humanoid has nq={h.nq}")
         if ref.model_sha256 != h.xml_sha256:
-            raise ValueError(f"{path}: made for another version of humanoid.xml (sha256 {ref.model_sha256[:12]}...); re-create it from its motion")
+            raise ValueError(
+                f"{path}: made for another version of humanoid.xml (sha256 {ref.model_sha256[:12]}...); re-create it from its motion"
+            )
         return ref
 
 

@@ -1,0 +1,79 @@
+"""Inverse kinematics onto the humanoid and ReferenceTrajectory."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from hsn_sim.io.load import load_motion
+from hsn_sim.motion import Motion
+from hsn_sim.sim.ik import Retargeter
+from hsn_sim.sim.reference import ReferenceTrajectory
+from hsn_sim.skeleton import canonical
+
+
+@pytest.fixture(scope="module")
+def walk(mocap):
+    return load_motion(mocap / "bandai-namco-1/data/dataset-1_walk_normal_001.bvh")
+
+
+def test_rest_pose_is_qpos_zero():
+    ik = Retargeter()
+    q = ik.geometric(canonical().rest_positions[None])
+    np.testing.assert_allclose(q[0], ik.humanoid.model.qpos0, atol=1e-9)
+
+
+def test_known_pose_is_recovered_exactly():
+    ik = Retargeter()
+    m = ik.humanoid.model
+    q = m.qpos0.copy()
+    for name, value in {
+        "left_knee_flex": 1.0,
+        "right_hip_flex": 0.6,
+        "left_shoulder_abd": 0.8,
+        "right_elbow_flex": 1.2,
+        "spine_twist": 0.3,
+        "left_ankle_plantar": 0.4,
+    }.items():
+        q[m.joint(name).qposadr[0]] = value
+    positions = ik.joint_positions(q[None])
+    solved = ik.geometric(positions)
+    np.testing.assert_allclose(ik.joint_positions(solved), positions, atol=1e-9)
+    np.testing.assert_allclose(solved[0, m.joint("left_knee_flex").qposadr[0]], 1.0, atol=1e-9)
+
+
+def test_real_walk_residuals_limits_and_smoothness(walk):
+    ik = Retargeter()
+    result = ik.solve(walk.positions)
+    assert result.residuals.mean() < 0.01 and np.percentile(result.residuals, 95) < 0.03
+    h = ik.humanoid
+    q = result.qpos[:, h.hinge_qpos]
+    assert np.all(q >= h.hinge_ranges[:, 0] - 1e-9) and np.all(q <= h.hinge_ranges[:, 1] + 1e-9)
+    assert np.abs(np.diff(q, axis=0)).max() < 1.0  # no 2 pi jumps at 30 fps
+
+
+def test_reference_velocities_follow_mujoco_conventions(walk, tmp_path):
+    ref = ReferenceTrajectory.from_motion(walk.slice(0, 60))
+    m = Retargeter().humanoid.model
+    dt = 1 / ref.fps
+    for t in (10, 30):  # central differences: integrating the mean of two velocities spans two frames
+        q = ref.qpos[t - 1].copy()
+        mujoco.mj_integratePos(m, q, ref.qvel[t], 2 * dt)
+        np.testing.assert_allclose(q, ref.qpos[t + 1], atol=1e-9)
+    ref.save(tmp_path / "ref.npz")
+    back = ReferenceTrajectory.load(tmp_path / "ref.npz")
+    np.testing.assert_array_equal(back.qpos, ref.qpos)
+    np.testing.assert_array_equal(back.contacts, ref.contacts)
+    assert back.provenance == ref.provenance
+
+
+def test_reference_of_another_model_is_refused(walk, tmp_path):
+    ref = ReferenceTrajectory.from_motion(walk.slice(0, 10))
+    ref.model_sha256 = "0" * 64
+    ref.save(tmp_path / "old.npz")
+    with pytest.raises(ValueError, match="another version of humanoid.xml"):
+        ReferenceTrajectory.load(tmp_path / "old.npz")
+    Motion(walk.positions[:5]).save(tmp_path / "motion.npz")
+    with pytest.raises(ValueError, match="not a reference trajectory"):
+        ReferenceTrajectory.load(tmp_path / "motion.npz")
