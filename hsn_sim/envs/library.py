@@ -1,0 +1,156 @@
+"""A library of reference trajectories for the tracking environment, with everything the reward and
+observation need per frame precomputed once (body velocities, centre-of-mass velocity)."""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from hsn_sim.motion import Motion
+from hsn_sim.sim.ik import Retargeter
+from hsn_sim.sim.model import Humanoid, load_humanoid
+from hsn_sim.sim.reference import ReferenceTrajectory
+
+LIBRARY_VERSION = 1
+
+
+@dataclass
+class Clip:
+    """One reference with its precomputed per-frame quantities (all (T, ...) float64)."""
+
+    name: str
+    qpos: np.ndarray
+    qvel: np.ndarray
+    body_pos: np.ndarray  # (T, 21, 3)
+    body_rot: np.ndarray  # (T, 21, 3, 3)
+    body_vel: np.ndarray  # (T, 21, 3) finite differences of body_pos
+    com_vel: np.ndarray  # (T, 3)
+    fps: float
+
+    def __len__(self) -> int:
+        return len(self.qpos)
+
+
+def _quat_to_mat(quat: np.ndarray) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    flat = quat.reshape(-1, 4)[:, [1, 2, 3, 0]]
+    return Rotation.from_quat(flat).as_matrix().reshape(quat.shape[:-1] + (3, 3))
+
+
+def make_clip(ref: ReferenceTrajectory, name: str, humanoid: Humanoid | None = None) -> Clip:
+    h = humanoid or load_humanoid()
+    data = mujoco.MjData(h.model)
+    com = np.empty((len(ref), 3))
+    for t, q in enumerate(ref.qpos):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(h.model, data)
+        mujoco.mj_comPos(h.model, data)
+        com[t] = data.subtree_com[h.body_ids[0]]
+    grad = (lambda x: np.gradient(x, 1.0 / ref.fps, axis=0)) if len(ref) > 1 else np.zeros_like
+    return Clip(
+        name=name,
+        qpos=ref.qpos.astype(np.float64),
+        qvel=ref.qvel.astype(np.float64),
+        body_pos=ref.body_positions.astype(np.float64),
+        body_rot=_quat_to_mat(ref.body_orientations),
+        body_vel=grad(ref.body_positions),
+        com_vel=grad(com),
+        fps=ref.fps,
+    )
+
+
+class MotionLibrary:
+    """Reference clips with sampling weights; sampling raises the weight of clips that fail
+    (failure-weighted sampling) when :meth:`record` is told how episodes ended."""
+
+    def __init__(self, clips: list[Clip], weights: np.ndarray | None = None):
+        if not clips:
+            raise ValueError("a motion library needs at least one clip")
+        self.clips = clips
+        self.weights = np.ones(len(clips)) if weights is None else np.asarray(weights, dtype=float)
+        if self.weights.shape != (len(clips),) or np.any(self.weights < 0) or self.weights.sum() <= 0:
+            raise ValueError("weights must be one non-negative number per clip, not all zero")
+        self.failures = np.zeros(len(clips))
+
+    def __len__(self) -> int:
+        return len(self.clips)
+
+    @property
+    def frames(self) -> int:
+        return sum(len(c) for c in self.clips)
+
+    def digest(self) -> str:
+        """SHA-256 of the library's reference data, to record in model cards."""
+        h = hashlib.sha256()
+        for c in self.clips:
+            h.update(c.name.encode())
+            h.update(np.ascontiguousarray(c.qpos, dtype=np.float32).tobytes())
+        return h.hexdigest()
+
+    def probabilities(self) -> np.ndarray:
+        p = self.weights * (1.0 + self.failures)
+        return p / p.sum()
+
+    def sample(self, rng: np.random.Generator, min_frames_left: int = 2) -> tuple[int, int]:
+        """A random clip (by weight) and a random start frame with at least ``min_frames_left`` frames after it."""
+        k = int(rng.choice(len(self.clips), p=self.probabilities()))
+        last = max(len(self.clips[k]) - 1 - min_frames_left, 0)
+        return k, int(rng.integers(0, last + 1))
+
+    def record(self, clip: int, failed: bool) -> None:
+        """Failure-weighted sampling: a running failure rate per clip raises its sampling weight."""
+        self.failures[clip] = 0.9 * self.failures[clip] + (0.1 * 4.0 if failed else 0.0)
+
+    @classmethod
+    def from_references(cls, refs: list[ReferenceTrajectory], names: list[str] | None = None, weights=None) -> MotionLibrary:
+        names = names or [str(r.provenance.get("source", f"clip{i}")) for i, r in enumerate(refs)]
+        h = load_humanoid()
+        return cls([make_clip(r, n, h) for r, n in zip(refs, names, strict=True)], weights)
+
+    @classmethod
+    def from_motions(cls, motions: list[Motion], weights=None) -> MotionLibrary:
+        ik = Retargeter()
+        refs = [ReferenceTrajectory.from_motion(m, ik) for m in motions]
+        return cls.from_references(refs, [str(m.provenance.get("source", f"motion{i}")) for i, m in enumerate(motions)], weights)
+
+    def save(self, path: str | Path) -> None:
+        """One .npz with every clip (for fast loading in training processes)."""
+        arrays = {
+            "library_version": np.int64(LIBRARY_VERSION),
+            "names": np.array([c.name for c in self.clips]),
+            "weights": self.weights,
+        }
+        arrays["model_sha256"] = np.array(load_humanoid().xml_sha256)
+        for k, c in enumerate(self.clips):
+            for field in ("qpos", "qvel", "body_pos", "body_rot", "body_vel", "com_vel"):
+                arrays[f"{k}/{field}"] = getattr(c, field).astype(np.float32)
+            arrays[f"{k}/fps"] = np.float64(c.fps)
+        np.savez(path, **arrays)
+
+    @classmethod
+    def load(cls, path: str | Path) -> MotionLibrary:
+        with np.load(path, allow_pickle=False) as f:
+            if int(f["library_version"]) != LIBRARY_VERSION:
+                raise ValueError(
+                    f"{path}: motion library version {int(f['library_version'])}, this hsn_sim reads {LIBRARY_VERSION}"
+                )
+            if str(f["model_sha256"]) != load_humanoid().xml_sha256:
+                raise ValueError(f"{path}: built for another version of humanoid.xml; rebuild it")
+            names = [str(n) for n in f["names"]]
+            clips = [
+                Clip(
+                    name=n,
+                    **{
+                        field: f[f"{k}/{field}"].astype(np.float64)
+                        for field in ("qpos", "qvel", "body_pos", "body_rot", "body_vel", "com_vel")
+                    },
+                    fps=float(f[f"{k}/fps"]),
+                )
+                for k, n in enumerate(names)
+            ]
+            return cls(clips, f["weights"])

@@ -1,0 +1,327 @@
+"""``hsn_sim/Track-v0``: DeepMimic-style motion tracking with the hsn_sim humanoid in MuJoCo.
+
+The policy acts at 30 Hz, the physics runs at 240 Hz (8 steps per action; the model's timestep
+and the implicitfast integrator keep the stiff PD loops and contacts stable). Every actuator is a
+PD position servo; the action sets its target as an offset around the reference pose,
+
+    target_j = q_ref,j(t + 1) + scale_j * a_j,   a in [-1, 1]^35,
+
+so a zero action means "follow the reference". ``scale_j`` = a quarter of the joint's range,
+between 0.15 and 0.6 rad.
+
+Observation (float32, all in the character's heading frame: pelvis yaw removed, origin at the
+pelvis; K = ``future_frames`` reference frames t+1 ... t+K)
+
+    ===========================  =====  ==================================================
+    part                          size  content
+    ===========================  =====  ==================================================
+    root height                       1  pelvis z (m)
+    body positions                   60  the 20 non-root bodies relative to the pelvis (m)
+    body orientations               126  21 rotation matrices, first two columns
+    body linear velocities           63  (m/s)
+    body angular velocities          63  (rad/s)
+    per future frame k (x K)        315  reference body positions relative to the pelvis (63),
+                                         reference minus simulated body positions (63),
+                                         reference orientations (126), reference minus
+                                         simulated linear velocities (63)
+    phase (``phase_obs=True``)        1  frame / clip length, for one-clip training
+    ===========================  =====  ==================================================
+
+Reward: DeepMimic's terms (Peng et al. 2018, and its code's weights), each exp(-k * error), all
+in ``info["reward_terms"]``; reward = sum of weight * term:
+
+    ===========  ======  =====  ===========================================================
+    term         weight  k      error
+    ===========  ======  =====  ===========================================================
+    pose         0.5     2      sum over hinges of (q_ref - q)^2 (rad^2)
+    velocity     0.05    0.1    sum over hinges of (dq_ref - dq)^2 ((rad/s)^2)
+    end_effector 0.15    40     sum over wrists and ankles of |p_ref - p|^2 (m^2)
+    root         0.2     5      |p_ref - p|^2 + 0.1 angle^2 + 0.01 |v_ref - v|^2 + 0.001 |w_ref - w|^2 of the pelvis
+    com          0.1     10     |v_com,ref - v_com|^2 ((m/s)^2)
+    ===========  ======  =====  ===========================================================
+
+Episodes start at a random frame of a random clip of the library (reference state
+initialisation). ``terminated``: a body other than the feet touches the ground, the mean body
+position error exceeds ``termination_distance`` (0.3 m), or the physics diverges
+(``info["physics_error"]``, reward 0). ``truncated``: the reference ran out, or the time limit
+(``max_episode_steps`` of the registration, through gymnasium's ``TimeLimit``).
+
+Version history: v0, first release.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+from hsn_sim.envs.library import MotionLibrary
+from hsn_sim.sim.model import load_humanoid
+
+OBS_LAYOUT_VERSION = 1
+CONTROL_HZ = 30
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    weights: tuple[float, ...] = (0.5, 0.05, 0.15, 0.2, 0.1)
+    scales: tuple[float, ...] = (2.0, 0.1, 40.0, 5.0, 10.0)
+    names: tuple[str, ...] = ("pose", "velocity", "end_effector", "root", "com")
+
+
+def _heading(rot: np.ndarray) -> np.ndarray:
+    """3x3 rotation about z by the yaw of a body whose forward axis is the first column of ``rot``."""
+    fx, fy = rot[0, 0], rot[1, 0]
+    n = np.hypot(fx, fy)
+    c, s = (fx / n, fy / n) if n > 1e-9 else (1.0, 0.0)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (n, 3) arrays (np.cross is several times slower on small arrays)."""
+    return np.stack(
+        [a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2], a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]],
+        axis=1,
+    )
+
+
+class TrackingEnv(gym.Env):
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": CONTROL_HZ}
+
+    def __init__(
+        self,
+        motions: MotionLibrary | str,
+        future_frames: int = 2,
+        termination_distance: float = 0.3,
+        phase_obs: bool = False,
+        render_mode: str | None = None,
+        reward: RewardConfig = RewardConfig(),
+        failure_weighted: bool = True,
+    ):
+        super().__init__()
+        if isinstance(motions, str):
+            motions = MotionLibrary.load(motions)
+        if not isinstance(motions, MotionLibrary):
+            raise TypeError(f"motions must be a MotionLibrary or the path of a saved one, got {type(motions).__name__}")
+        if future_frames < 1:
+            raise ValueError(f"future_frames must be at least 1, got {future_frames}")
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"render_mode {render_mode!r}; choose one of {self.metadata['render_modes']}")
+        for clip in motions.clips:
+            if abs(clip.fps - CONTROL_HZ) > 1e-6:
+                raise ValueError(f"clip {clip.name!r} runs at {clip.fps} fps; the environment acts at {CONTROL_HZ} Hz")
+        self.library = motions
+        self.future_frames = future_frames
+        self.termination_distance = termination_distance
+        self.phase_obs = phase_obs
+        self.render_mode = render_mode
+        self.reward_config = reward
+        self.failure_weighted = failure_weighted
+
+        self.humanoid = load_humanoid()
+        h = self.humanoid
+        self.model = h.model
+        self.data = mujoco.MjData(self.model)
+        self.substeps = int(round(1.0 / (CONTROL_HZ * self.model.opt.timestep)))
+        self.body_ids = h.body_ids
+        self.root_body = int(h.body_ids[0])
+        self.hinge_qpos = np.array([h.hinges[k].qpos for k in h.actuator_hinges])
+        self.hinge_dof = np.array([h.hinges[k].dof for k in h.actuator_hinges])
+        ranges = self.model.actuator_ctrlrange.copy()
+        self.ctrl_low, self.ctrl_high = ranges[:, 0], ranges[:, 1]
+        self.action_scale = np.clip(0.25 * (ranges[:, 1] - ranges[:, 0]), 0.15, 0.6)
+        sk = h.skeleton
+        self.end_effectors = sk.indices(["left_wrist", "right_wrist", "left_ankle", "right_ankle"])
+        foot_geoms = [self.model.geom(f"{s}_foot").id for s in ("left", "right")]
+        self.floor = self.model.geom("floor").id
+        self.allowed_ground = np.zeros(self.model.ngeom, bool)
+        self.allowed_ground[foot_geoms] = True
+        self.body_mass = self.model.body_mass[self.body_ids]
+        self.total_mass = float(self.body_mass.sum())
+
+        nu = self.model.nu
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(nu,), dtype=np.float32)
+        size = 1 + 60 + 126 + 63 + 63 + 315 * future_frames + (1 if phase_obs else 0)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float32)
+        self.clip_index, self.frame = 0, 0
+        self._renderer = None
+        self._viewer = None
+
+    # --- gymnasium API ---
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        options = options or {}
+        if "clip" in options:
+            self.clip_index = int(options["clip"])
+            self.frame = int(options.get("frame", 0))
+        else:
+            self.clip_index, self.frame = self.library.sample(self.np_random, min_frames_left=2)
+        clip = self.library.clips[self.clip_index]
+        if not 0 <= self.frame < len(clip) - 1:
+            raise ValueError(f"start frame {self.frame} outside clip {clip.name!r} of {len(clip)} frames")
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[:] = clip.qpos[self.frame]
+        self.data.qvel[:] = clip.qvel[self.frame]
+        self.data.ctrl[:] = clip.qpos[self.frame, self.hinge_qpos]
+        mujoco.mj_forward(self.model, self.data)
+        self._warnings = self._warning_count()
+        self._update_state()
+        return self._observation(), {"clip": clip.name, "frame": self.frame}
+
+    def step(self, action):
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != self.action_space.shape:
+            raise ValueError(f"action has shape {action.shape}, expected {self.action_space.shape}")
+        if not np.all(np.isfinite(action)):
+            raise ValueError(f"action contains NaN or inf at indices {np.flatnonzero(~np.isfinite(action)).tolist()}")
+        clip = self.library.clips[self.clip_index]
+        target = clip.qpos[self.frame + 1, self.hinge_qpos] + self.action_scale * np.clip(action, -1.0, 1.0)
+        self.data.ctrl[:] = np.clip(target, self.ctrl_low, self.ctrl_high)
+        mujoco.mj_step(self.model, self.data, nstep=self.substeps)
+        self.frame += 1
+        error = self._physics_error()
+        if error is not None:
+            info = {"physics_error": error, "clip": clip.name, "frame": self.frame, "reward_terms": {}}
+            if self.failure_weighted:
+                self.library.record(self.clip_index, True)
+            obs = np.zeros(self.observation_space.shape, np.float32)
+            return obs, 0.0, True, False, info
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_comPos(self.model, self.data)
+        mujoco.mj_comVel(self.model, self.data)
+        self._update_state()
+        terms = self._reward_terms(clip)
+        reward = float(np.dot(self.reward_config.weights, terms))
+        body_error = float(np.linalg.norm(self.body_pos - clip.body_pos[self.frame], axis=1).mean())
+        fell = self._ground_contact()
+        terminated = fell or body_error > self.termination_distance
+        truncated = (not terminated) and self.frame >= len(clip) - 1
+        info = {
+            "reward_terms": dict(zip(self.reward_config.names, terms.tolist(), strict=True)),
+            "body_error": body_error,
+            "fell": fell,
+            "clip": clip.name,
+            "frame": self.frame,
+            "reference_ended": truncated,
+        }
+        if (terminated or truncated) and self.failure_weighted:
+            self.library.record(self.clip_index, terminated)
+        if self.render_mode == "human":
+            self.render()
+        return self._observation(), reward, terminated, truncated, info
+
+    # --- state ---
+    def _warning_count(self) -> int:
+        return int(self.data.warning.number.sum())
+
+    def _physics_error(self) -> str | None:
+        count = self._warning_count()
+        if count != self._warnings:
+            names = [mujoco.mjtWarning(i).name for i, n in enumerate(self.data.warning.number) if n]
+            self._warnings = count
+            return f"MuJoCo warning(s) {', '.join(names)}"
+        if not (np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))):
+            return "non-finite state"
+        return None
+
+    def _update_state(self) -> None:
+        d = self.data
+        self.body_pos = d.xpos[self.body_ids].copy()
+        self.body_rot = d.xmat[self.body_ids].reshape(-1, 3, 3).copy()
+        cvel = d.cvel[self.body_ids]
+        w, v = cvel[:, :3], cvel[:, 3:]
+        centre = d.subtree_com[self.root_body]
+        self.body_angvel = w.copy()
+        self.body_vel = v + _cross(w, self.body_pos - centre)
+        at_com = v + _cross(w, d.xipos[self.body_ids] - centre)
+        self.com_vel = (self.body_mass[:, None] * at_com).sum(axis=0) / self.total_mass
+
+    def _ground_contact(self) -> bool:
+        n = self.data.ncon
+        if n == 0:
+            return False
+        geoms = self.data.contact.geom[:n]
+        other = np.where(geoms[:, 0] == self.floor, geoms[:, 1], np.where(geoms[:, 1] == self.floor, geoms[:, 0], -1))
+        other = other[other >= 0]
+        return bool(np.any(~self.allowed_ground[other]))
+
+    def _reward_terms(self, clip) -> np.ndarray:
+        t = self.frame
+        d = self.data
+        pose = np.sum((clip.qpos[t, self.hinge_qpos] - d.qpos[self.hinge_qpos]) ** 2)
+        vel = np.sum((clip.qvel[t, self.hinge_dof] - d.qvel[self.hinge_dof]) ** 2)
+        ee = np.sum((clip.body_pos[t, self.end_effectors] - self.body_pos[self.end_effectors]) ** 2)
+        rel = clip.body_rot[t, 0] @ self.body_rot[0].T
+        angle = np.arccos(np.clip((np.trace(rel) - 1.0) / 2.0, -1.0, 1.0))
+        root = (
+            np.sum((clip.body_pos[t, 0] - self.body_pos[0]) ** 2)
+            + 0.1 * angle**2
+            + 0.01 * np.sum((clip.qvel[t, 0:3] - d.qvel[0:3]) ** 2)
+            + 0.001 * np.sum((clip.qvel[t, 3:6] - d.qvel[3:6]) ** 2)
+        )
+        com = np.sum((clip.com_vel[t] - self.com_vel) ** 2)
+        errors = np.array([pose, vel, ee, root, com])
+        return np.exp(-np.asarray(self.reward_config.scales) * errors)
+
+    def _observation(self) -> np.ndarray:
+        clip = self.library.clips[self.clip_index]
+        root = self.body_pos[0]
+        inv = _heading(self.body_rot[0]).T  # world -> heading frame
+        rel = (self.body_pos - root) @ inv.T
+        rot = np.einsum("ij,bjk->bik", inv, self.body_rot)[:, :, :2]
+        parts = [
+            [root[2]],
+            rel[1:].ravel(),
+            rot.ravel(),
+            (self.body_vel @ inv.T).ravel(),
+            (self.body_angvel @ inv.T).ravel(),
+        ]
+        last = len(clip) - 1
+        for k in range(1, self.future_frames + 1):
+            t = min(self.frame + k, last)
+            ref_pos = clip.body_pos[t]
+            parts += [
+                ((ref_pos - root) @ inv.T).ravel(),
+                ((ref_pos - self.body_pos) @ inv.T).ravel(),
+                np.einsum("ij,bjk->bik", inv, clip.body_rot[t])[:, :, :2].ravel(),
+                ((clip.body_vel[t] - self.body_vel) @ inv.T).ravel(),
+            ]
+        if self.phase_obs:
+            parts.append([self.frame / max(last, 1)])
+        return np.concatenate(parts).astype(np.float32)
+
+    # --- rendering ---
+    def render(self):
+        if self.render_mode is None:
+            return None
+        clip = self.library.clips[self.clip_index]
+        ghost = clip.body_pos[min(self.frame, len(clip) - 1)]
+        if self.render_mode == "rgb_array":
+            from hsn_sim.viz.render import OffscreenRenderer
+
+            if self._renderer is None:
+                self._renderer = OffscreenRenderer()
+            return self._renderer.frame(self.data.qpos, ghost)
+        from hsn_sim.viz.render import NoDisplayError, add_ghost, has_display
+
+        if not has_display():
+            raise NoDisplayError("render_mode='human' needs a display; use render_mode='rgb_array' and write a video")
+        if self._viewer is None:
+            import mujoco.viewer
+
+            self._viewer = mujoco.viewer.launch_passive(self.model, self.data)
+        with self._viewer.lock():
+            self._viewer.user_scn.ngeom = 0
+            add_ghost(self._viewer.user_scn, ghost, self.humanoid.skeleton.parents)
+        self._viewer.sync()
+        return None
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
