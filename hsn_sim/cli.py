@@ -158,6 +158,95 @@ def cmd_play(args) -> int:
     return 0
 
 
+LOCOMOTION = ["walk", "run", "dash", "walk-back", "walk-left", "walk-right", "walk-turn-left", "walk-turn-right"]
+
+
+def _library_path(spec: str, split: str, log_folder: Path, cache: Path) -> str:
+    """A MotionLibrary file: given as a path, or built from the cache's locomotion clips ('locomotion')."""
+    if spec != "locomotion":
+        if not Path(spec).is_file():
+            raise FileNotFoundError(f"{spec}: no such motion library; give a .npz made by hsn-sim or 'locomotion'")
+        return spec
+    from hsn_sim.rl.train import build_library
+
+    out = log_folder / "libraries" / f"locomotion_{split}.npz"
+    if not out.is_file():
+        out.parent.mkdir(parents=True, exist_ok=True)
+        build_library(cache, LOCOMOTION, split, out, max_clips=None if split == "train" else 60)
+    return str(out)
+
+
+def cmd_train_tracker(args) -> int:
+    from hsn_sim.rl.train import TrackerConfig, train_tracker
+
+    log_folder = Path(args.log_folder)
+    cache = Path(args.cache) if args.cache else cache_dir()
+    config = TrackerConfig(
+        motions=_library_path(args.motions, "train", log_folder, cache) if not args.resume else "",
+        eval_motions=_library_path(args.eval_motions, "held_out", log_folder, cache) if not args.resume else None,
+        timesteps=args.timesteps,
+        n_envs=args.n_envs,
+        seed=args.seed,
+        log_folder=str(log_folder),
+        device=args.device,
+    )
+    run = train_tracker(config, resume=args.resume)
+    print(f"run folder: {run}")
+    return 0
+
+
+def _policy_folder(path: str) -> Path:
+    """A policy folder, or a training run (its best model is exported into <run>/policy first)."""
+    import yaml
+
+    from hsn_sim.rl.policy import export_policy
+
+    folder = Path(path)
+    if (folder / "policy.json").is_file():
+        return folder
+    if (folder / "config.yml").is_file() and (folder / "best_model.zip").is_file():
+        config = yaml.safe_load((folder / "config.yml").read_text())
+        return export_policy(folder / "best_model.zip", folder / "best_vecnormalize.pkl", folder / "policy", config)
+    raise FileNotFoundError(f"{path}: neither a policy folder (policy.json) nor a training run with a best model")
+
+
+def cmd_eval_tracker(args) -> int:
+    import json
+
+    from hsn_sim.envs.library import MotionLibrary
+    from hsn_sim.rl.evaluate import evaluate_tracker
+    from hsn_sim.rl.policy import TrackerPolicy
+
+    policy = TrackerPolicy.load(_policy_folder(args.policy))
+    cache = Path(args.cache) if args.cache else cache_dir()
+    library = MotionLibrary.load(_library_path(args.motions, "held_out", Path(args.log_folder), cache))
+    if args.max_clips:
+        library = MotionLibrary(library.clips[: args.max_clips])
+    report = evaluate_tracker(policy, library, videos=args.videos)
+    text = json.dumps({k: v for k, v in report.items() if k != "per_clip"}, indent=1)
+    print(text)
+    if args.json:
+        Path(args.json).write_text(json.dumps(report, indent=1))
+    return 0
+
+
+def cmd_export_tracker(args) -> int:
+    import yaml
+
+    from hsn_sim.rl.policy import export_policy
+    from hsn_sim.rl.train import latest_checkpoint
+
+    run = Path(args.run)
+    config = yaml.safe_load((run / "config.yml").read_text())
+    if args.checkpoint == "best":
+        model, stats = run / "best_model.zip", run / "best_vecnormalize.pkl"
+    else:
+        model, stats, _ = latest_checkpoint(run)
+    out = export_policy(model, stats, Path(args.output), config, {"source_run": run.name, "source_model": model.name})
+    print(f"exported {model} to {out}")
+    return 0
+
+
 def _add_motion_source_args(p) -> None:
     p.add_argument(
         "--source", default="auto", choices=["auto", "bandai", "cmu", "deepmimic"], help="skeleton family (default: recognised)"
@@ -215,6 +304,39 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--save-reference", help="also save the retargeted ReferenceTrajectory (.npz)")
     _add_motion_source_args(p)
     p.set_defaults(func=cmd_play)
+
+    train = sub.add_parser("train", help="train models").add_subparsers(dest="train_command", required=True)
+    p = train.add_parser("tracker", help="PPO tracker on hsn_sim/Track-v0 (stable-baselines3)")
+    p.add_argument(
+        "--motions", default="locomotion", help="motion library .npz, or 'locomotion' (the cache's training-split locomotion)"
+    )
+    p.add_argument("--eval-motions", default="locomotion", help="library for evaluation, or 'locomotion' (held-out split)")
+    p.add_argument("--timesteps", type=int, default=2_000_000)
+    p.add_argument("--n-envs", type=int, default=2)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--resume", help="run folder to continue from its newest checkpoint")
+    p.add_argument("--log-folder", default="runs", help="runs go to LOG_FOLDER/ppo/Track-v0_N (keep it outside the work tree)")
+    p.add_argument("--cache", help=f"dataset cache (default: ${CACHE_ENV} or the user cache folder)")
+    p.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
+    p.set_defaults(func=cmd_train_tracker)
+
+    evaluate = sub.add_parser("eval", help="evaluate models").add_subparsers(dest="eval_command", required=True)
+    p = evaluate.add_parser("tracker", help="success rate and errors of a tracker on references")
+    p.add_argument("policy", help="policy folder (policies/tracker) or a training run folder")
+    p.add_argument("--motions", default="locomotion", help="motion library .npz, or 'locomotion' (held-out split of the cache)")
+    p.add_argument("--max-clips", type=int)
+    p.add_argument("--json", help="write the full report (per clip) to this file")
+    p.add_argument("--videos", help="folder for videos of the best and the worst episode")
+    p.add_argument("--log-folder", default="runs")
+    p.add_argument("--cache")
+    p.set_defaults(func=cmd_eval_tracker)
+
+    export = sub.add_parser("export", help="export trained models").add_subparsers(dest="export_command", required=True)
+    p = export.add_parser("tracker", help="copy a run's model and statistics into a self-describing policy folder")
+    p.add_argument("run")
+    p.add_argument("-o", "--output", required=True)
+    p.add_argument("--checkpoint", default="best", choices=["best", "latest"])
+    p.set_defaults(func=cmd_export_tracker)
     return parser
 
 

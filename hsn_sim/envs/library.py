@@ -27,7 +27,7 @@ class Clip:
     qvel: np.ndarray
     body_pos: np.ndarray  # (T, 21, 3)
     body_rot: np.ndarray  # (T, 21, 3, 3)
-    body_vel: np.ndarray  # (T, 21, 3) finite differences of body_pos
+    body_vel: np.ndarray  # (T, 21, 3) body origin velocities implied by qvel
     com_vel: np.ndarray  # (T, 3)
     fps: float
 
@@ -42,24 +42,48 @@ def _quat_to_mat(quat: np.ndarray) -> np.ndarray:
     return Rotation.from_quat(flat).as_matrix().reshape(quat.shape[:-1] + (3, 3))
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (n, 3) arrays (np.cross is several times slower on small arrays)."""
+    return np.stack(
+        [a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2], a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]],
+        axis=1,
+    )
+
+
+def body_velocities(
+    model: mujoco.MjModel, data: mujoco.MjData, body_ids: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """World linear and angular velocities of the bodies' origins (n, 3) each, and the centre of
+    mass velocity (3,), from ``data.cvel`` (mj_comVel must have run)."""
+    cvel = data.cvel[body_ids]
+    w, v = cvel[:, :3], cvel[:, 3:]
+    centre = data.subtree_com[body_ids[0]]
+    linear = v + _cross(w, data.xpos[body_ids] - centre)
+    at_com = v + _cross(w, data.xipos[body_ids] - centre)
+    mass = model.body_mass[body_ids]
+    return linear, w.copy(), (mass[:, None] * at_com).sum(axis=0) / mass.sum()
+
+
 def make_clip(ref: ReferenceTrajectory, name: str, humanoid: Humanoid | None = None) -> Clip:
+    """Precompute a reference's body velocities the way the environment measures the simulation's."""
     h = humanoid or load_humanoid()
     data = mujoco.MjData(h.model)
-    com = np.empty((len(ref), 3))
-    for t, q in enumerate(ref.qpos):
-        data.qpos[:] = q
+    T = len(ref)
+    body_vel, com_vel = np.empty((T, len(h.body_ids), 3)), np.empty((T, 3))
+    for t in range(T):
+        data.qpos[:], data.qvel[:] = ref.qpos[t], ref.qvel[t]
         mujoco.mj_kinematics(h.model, data)
         mujoco.mj_comPos(h.model, data)
-        com[t] = data.subtree_com[h.body_ids[0]]
-    grad = (lambda x: np.gradient(x, 1.0 / ref.fps, axis=0)) if len(ref) > 1 else np.zeros_like
+        mujoco.mj_comVel(h.model, data)
+        body_vel[t], _, com_vel[t] = body_velocities(h.model, data, h.body_ids)
     return Clip(
         name=name,
         qpos=ref.qpos.astype(np.float64),
         qvel=ref.qvel.astype(np.float64),
         body_pos=ref.body_positions.astype(np.float64),
         body_rot=_quat_to_mat(ref.body_orientations),
-        body_vel=grad(ref.body_positions),
-        com_vel=grad(com),
+        body_vel=body_vel,
+        com_vel=com_vel,
         fps=ref.fps,
     )
 

@@ -57,7 +57,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from hsn_sim.envs.library import MotionLibrary
+from hsn_sim.envs.library import MotionLibrary, body_velocities
 from hsn_sim.sim.model import load_humanoid
 
 OBS_LAYOUT_VERSION = 1
@@ -77,14 +77,6 @@ def _heading(rot: np.ndarray) -> np.ndarray:
     n = np.hypot(fx, fy)
     c, s = (fx / n, fy / n) if n > 1e-9 else (1.0, 0.0)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross product of (n, 3) arrays (np.cross is several times slower on small arrays)."""
-    return np.stack(
-        [a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2], a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]],
-        axis=1,
-    )
 
 
 class TrackingEnv(gym.Env):
@@ -126,7 +118,6 @@ class TrackingEnv(gym.Env):
         self.data = mujoco.MjData(self.model)
         self.substeps = int(round(1.0 / (CONTROL_HZ * self.model.opt.timestep)))
         self.body_ids = h.body_ids
-        self.root_body = int(h.body_ids[0])
         self.hinge_qpos = np.array([h.hinges[k].qpos for k in h.actuator_hinges])
         self.hinge_dof = np.array([h.hinges[k].dof for k in h.actuator_hinges])
         ranges = self.model.actuator_ctrlrange.copy()
@@ -138,8 +129,6 @@ class TrackingEnv(gym.Env):
         self.floor = self.model.geom("floor").id
         self.allowed_ground = np.zeros(self.model.ngeom, bool)
         self.allowed_ground[foot_geoms] = True
-        self.body_mass = self.model.body_mass[self.body_ids]
-        self.total_mass = float(self.body_mass.sum())
 
         nu = self.model.nu
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(nu,), dtype=np.float32)
@@ -230,13 +219,7 @@ class TrackingEnv(gym.Env):
         d = self.data
         self.body_pos = d.xpos[self.body_ids].copy()
         self.body_rot = d.xmat[self.body_ids].reshape(-1, 3, 3).copy()
-        cvel = d.cvel[self.body_ids]
-        w, v = cvel[:, :3], cvel[:, 3:]
-        centre = d.subtree_com[self.root_body]
-        self.body_angvel = w.copy()
-        self.body_vel = v + _cross(w, self.body_pos - centre)
-        at_com = v + _cross(w, d.xipos[self.body_ids] - centre)
-        self.com_vel = (self.body_mass[:, None] * at_com).sum(axis=0) / self.total_mass
+        self.body_vel, self.body_angvel, self.com_vel = body_velocities(self.model, d, self.body_ids)
 
     def _ground_contact(self) -> bool:
         n = self.data.ncon

@@ -1,0 +1,1 @@
+"""Reinforcement learning: training and evaluating trackers with stable-baselines3."""

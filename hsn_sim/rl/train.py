@@ -1,0 +1,204 @@
+"""``hsn-sim train tracker``: PPO (stable-baselines3) on ``hsn_sim/Track-v0``.
+
+Run folders follow rl-zoo3's layout, ``<log_folder>/ppo/Track-v0_<N>/``:
+
+    Track-v0.zip, vecnormalize.pkl     the final model and its observation statistics
+    best_model.zip, best_vecnormalize.pkl   best on the evaluation clips (EvalCallback)
+    checkpoints/rl_model_<steps>_steps.zip (+ rl_model_vecnormalize_<steps>_steps.pkl)
+    evaluations.npz, config.yml, library.npz, tensorboard/
+
+``--resume RUN`` continues the newest checkpoint of a run exactly: its step counter, its
+learning-rate schedule (progress = steps / total steps) and its normalisation statistics.
+Training uses one torch thread and a DummyVecEnv: on a small CPU machine a SubprocVecEnv's
+pipe round trips cost more than they save.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch
+import yaml
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+from hsn_sim.envs.library import MotionLibrary
+
+ENV_ID = "hsn_sim/Track-v0"
+RUN_PREFIX = "Track-v0"
+
+
+@dataclass
+class TrackerConfig:
+    motions: str  # path of a MotionLibrary .npz
+    eval_motions: str | None = None
+    timesteps: int = 2_000_000
+    n_envs: int = 2
+    seed: int = 0
+    log_folder: str = "runs"
+    learning_rate: float = 1e-4
+    n_steps: int = 2048  # per env
+    batch_size: int = 512
+    n_epochs: int = 5
+    gamma: float = 0.95
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    log_std_init: float = -1.0
+    net_arch: list[int] = field(default_factory=lambda: [512, 256])
+    future_frames: int = 2
+    termination_distance: float = 0.3
+    checkpoint_every: int = 100_000
+    eval_every: int = 50_000
+    eval_episodes: int = 10
+    device: str = "cpu"
+
+
+def make_env(library: MotionLibrary, config: TrackerConfig, seed: int):
+    def thunk():
+        env = gym.make(
+            ENV_ID, motions=library, future_frames=config.future_frames, termination_distance=config.termination_distance
+        )
+        env = Monitor(env, info_keywords=("fell",))
+        env.reset(seed=seed)
+        return env
+
+    return thunk
+
+
+def make_vec_env(library: MotionLibrary, config: TrackerConfig, seed: int, n: int):
+    return DummyVecEnv([make_env(library, config, seed + k) for k in range(n)])
+
+
+def next_run_folder(log_folder: Path) -> Path:
+    root = log_folder / "ppo"
+    root.mkdir(parents=True, exist_ok=True)
+    ids = [int(m.group(1)) for p in root.iterdir() if (m := re.fullmatch(rf"{RUN_PREFIX}_(\d+)", p.name))]
+    return root / f"{RUN_PREFIX}_{max(ids, default=0) + 1}"
+
+
+def latest_checkpoint(run: Path) -> tuple[Path, Path, int]:
+    found = []
+    for zip_path in (run / "checkpoints").glob("rl_model_*_steps.zip"):
+        steps = int(re.search(r"rl_model_(\d+)_steps", zip_path.name).group(1))
+        stats = run / "checkpoints" / f"rl_model_vecnormalize_{steps}_steps.pkl"
+        if stats.is_file():
+            found.append((steps, zip_path, stats))
+    if not found:
+        raise FileNotFoundError(f"{run}: no checkpoint with its normalisation statistics in {run / 'checkpoints'}")
+    steps, zip_path, stats = max(found)
+    return zip_path, stats, steps
+
+
+def train_tracker(config: TrackerConfig, resume: str | None = None, progress_bar: bool = True) -> Path:
+    """Train (or resume) a tracker; returns the run folder."""
+    torch.set_num_threads(1)
+    if resume:
+        run = Path(resume)
+        saved = yaml.safe_load((run / "config.yml").read_text())
+        config = TrackerConfig(**{**saved, "timesteps": config.timesteps or saved["timesteps"]})
+    else:
+        run = next_run_folder(Path(config.log_folder))
+        run.mkdir(parents=True)
+        (run / "config.yml").write_text(yaml.safe_dump(asdict(config), sort_keys=False))
+    library = MotionLibrary.load(config.motions)
+    eval_library = MotionLibrary.load(config.eval_motions) if config.eval_motions else library
+    envs = make_vec_env(library, config, config.seed, config.n_envs)
+    eval_env = make_vec_env(eval_library, config, config.seed + 1000, 1)
+    if resume:
+        model_path, stats_path, _ = latest_checkpoint(run)
+        envs = VecNormalize.load(str(stats_path), envs)
+        envs.training = True
+        model = PPO.load(model_path, env=envs, device=config.device)
+    else:
+        envs = VecNormalize(envs, norm_obs=True, norm_reward=False, gamma=config.gamma)
+        model = PPO(
+            "MlpPolicy",
+            envs,
+            learning_rate=lambda progress: config.learning_rate * max(progress, 0.05),
+            n_steps=config.n_steps,
+            batch_size=config.batch_size,
+            n_epochs=config.n_epochs,
+            gamma=config.gamma,
+            gae_lambda=config.gae_lambda,
+            clip_range=config.clip_range,
+            policy_kwargs={
+                "net_arch": {"pi": config.net_arch, "vf": config.net_arch},
+                "log_std_init": config.log_std_init,
+                "activation_fn": torch.nn.ReLU,
+            },
+            tensorboard_log=str(run / "tensorboard"),
+            seed=config.seed,
+            device=config.device,
+            verbose=0,
+        )
+    eval_env = VecNormalize(eval_env, norm_obs=True, norm_reward=False, training=False)
+    callbacks = CallbackList(
+        [
+            CheckpointCallback(
+                save_freq=max(config.checkpoint_every // config.n_envs, 1),
+                save_path=str(run / "checkpoints"),
+                save_vecnormalize=True,
+            ),
+            EvalWithStats(
+                eval_env,
+                n_eval_episodes=config.eval_episodes,
+                eval_freq=max(config.eval_every // config.n_envs, 1),
+                log_path=str(run),
+                best_model_save_path=str(run),
+                deterministic=True,
+            ),
+        ]
+    )
+    start = time.time()
+    remaining = config.timesteps - model.num_timesteps
+    if remaining > 0:
+        model.learn(
+            total_timesteps=remaining,
+            callback=callbacks,
+            reset_num_timesteps=not resume,
+            progress_bar=progress_bar,
+            tb_log_name="PPO",
+        )
+    model.save(run / f"{RUN_PREFIX}.zip")
+    envs.save(str(run / "vecnormalize.pkl"))
+    with open(run / "timing.json", "a") as f:
+        f.write(json.dumps({"steps": int(model.num_timesteps), "seconds": time.time() - start, "resumed": bool(resume)}) + "\n")
+    return run
+
+
+class EvalWithStats(EvalCallback):
+    """EvalCallback that also saves the normalisation statistics beside the best model."""
+
+    def _on_step(self) -> bool:
+        best = self.best_mean_reward
+        result = super()._on_step()
+        if self.best_mean_reward > best and self.best_model_save_path is not None:
+            self.model.get_vec_normalize_env().save(str(Path(self.best_model_save_path) / "best_vecnormalize.pkl"))
+        return result
+
+
+def build_library(
+    cache: str | Path, contents: list[str], split: str, out: str | Path, max_clips: int | None = None, seed: int = 0
+) -> MotionLibrary:
+    """A MotionLibrary of the cache's clips whose content label ends with one of ``contents``."""
+    from hsn_sim.data.dataset import Dataset
+
+    ds = Dataset.load(cache)
+    picks = [
+        i for i, c in enumerate(ds.clips) if c.split == split and c.content and any(c.content.endswith("_" + k) for k in contents)
+    ]
+    if not picks:
+        raise ValueError(f"no {split} clips with content {contents} in {cache}")
+    if max_clips and len(picks) > max_clips:
+        picks = sorted(np.random.default_rng(seed).choice(picks, max_clips, replace=False).tolist())
+    library = MotionLibrary.from_motions([ds.motion(i) for i in picks])
+    library.save(out)
+    return library
