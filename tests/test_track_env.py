@@ -84,7 +84,7 @@ def test_every_term_is_one_on_the_reference(library):
 def test_zero_action_follows_standing_and_the_time_limit_truncates(library):
     env = make(library, max_episode_steps=20)
     env.reset(seed=0, options={"clip": 1, "frame": 0})
-    for k in range(20):
+    for _ in range(20):
         _, reward, term, trunc, info = env.step(np.zeros(35, np.float32))
         assert not term and reward > 0.8
     assert trunc and not info["reference_ended"]  # cut by gymnasium's TimeLimit
