@@ -1,0 +1,93 @@
+"""Tracker training end to end on a tiny budget: run layout, checkpoints, exact resume, export, evaluation."""
+
+from __future__ import annotations
+
+import json
+import pickle
+
+import numpy as np
+import pytest
+
+from hsn_sim.envs.library import MotionLibrary
+from hsn_sim.io.load import load_motion
+from hsn_sim.rl.policy import TrackerPolicy, export_policy
+from hsn_sim.rl.train import TrackerConfig, latest_checkpoint, train_tracker
+
+
+@pytest.fixture(scope="module")
+def tiny_run(mocap, tmp_path_factory):
+    root = tmp_path_factory.mktemp("train")
+    walk = load_motion(mocap / "bandai-namco-1/data/dataset-1_walk_normal_001.bvh").slice(0, 60)
+    MotionLibrary.from_motions([walk]).save(root / "lib.npz")
+    config = TrackerConfig(
+        motions=str(root / "lib.npz"),
+        timesteps=1024,
+        n_steps=256,
+        batch_size=256,
+        n_epochs=1,
+        net_arch=[32, 32],
+        checkpoint_every=512,
+        eval_every=512,
+        eval_episodes=1,
+        log_folder=str(root / "runs"),
+    )
+    run = train_tracker(config, progress_bar=False)
+    return root, config, run
+
+
+def test_run_folder_has_the_rl_zoo_layout(tiny_run):
+    _, _, run = tiny_run
+    assert run.name == "Track-v0_1" and run.parent.name == "ppo"
+    for name in ("Track-v0.zip", "vecnormalize.pkl", "config.yml", "evaluations.npz", "best_model.zip", "best_vecnormalize.pkl"):
+        assert (run / name).is_file(), name
+    assert (run / "checkpoints" / "rl_model_512_steps.zip").is_file()
+    assert (run / "checkpoints" / "rl_model_vecnormalize_512_steps.pkl").is_file()
+    assert list((run / "tensorboard").iterdir())
+
+
+def test_resume_continues_steps_schedule_and_statistics(tiny_run):
+    from stable_baselines3 import PPO
+
+    _, config, run = tiny_run
+    _, stats_path, steps = latest_checkpoint(run)
+    assert steps == 1024
+    with open(stats_path, "rb") as f:
+        before = pickle.load(f).obs_rms.count
+    config.timesteps = 1536
+    train_tracker(config, resume=str(run), progress_bar=False)
+    model = PPO.load(run / "Track-v0.zip")
+    assert model.num_timesteps == 1536
+    # the schedule's progress is steps / total over the whole run (a fresh start would count from 512 steps)
+    assert model._total_timesteps == 1536
+    with open(run / "vecnormalize.pkl", "rb") as f:
+        assert pickle.load(f).obs_rms.count > before  # statistics kept accumulating from the checkpoint
+    assert len((run / "timing.json").read_text().splitlines()) == 2
+
+
+def test_export_load_and_evaluate(tiny_run, tmp_path):
+    from hsn_sim.rl.evaluate import evaluate_tracker
+
+    root, config, run = tiny_run
+    folder = export_policy(run / "best_model.zip", run / "best_vecnormalize.pkl", tmp_path / "policy", {"future_frames": 2, "termination_distance": 0.3})
+    policy = TrackerPolicy.load(folder)
+    library = MotionLibrary.load(root / "lib.npz")
+    report = evaluate_tracker(policy, library, videos=tmp_path / "videos", progress=False)
+    assert report["episodes"] == 1 and 0 <= report["success_rate"] <= 1
+    assert report["mean_joint_error_mm"] > 0 and (tmp_path / "videos" / "best.mp4").is_file()
+    assert np.isfinite(report["feasibility_of_simulation"]["skate_speed"])
+
+
+def test_mismatched_policy_is_refused(tiny_run, tmp_path):
+    _, _, run = tiny_run
+    folder = export_policy(run / "best_model.zip", run / "best_vecnormalize.pkl", tmp_path / "policy", {"future_frames": 2, "termination_distance": 0.3})
+    meta = json.loads((folder / "policy.json").read_text())
+    (folder / "policy.json").write_text(json.dumps({**meta, "obs_layout_version": 0}))
+    with pytest.raises(ValueError, match="observation layout v0"):
+        TrackerPolicy.load(folder)
+    (folder / "policy.json").write_text(json.dumps({**meta, "future_frames": 3}))
+    with pytest.raises(ValueError, match="observation size"):
+        TrackerPolicy.load(folder)
+    (folder / "policy.json").write_text(json.dumps(meta))
+    (folder / "model.zip").write_bytes(b"garbage")
+    with pytest.raises(ValueError, match="cannot load the policy files"):
+        TrackerPolicy.load(folder)
