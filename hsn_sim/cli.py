@@ -189,6 +189,7 @@ def cmd_train_tracker(args) -> int:
         seed=args.seed,
         log_folder=str(log_folder),
         device=args.device,
+        **({"learning_rate": args.learning_rate} if args.learning_rate else {}),
     )
     run = train_tracker(config, resume=args.resume)
     print(f"run folder: {run}")
@@ -318,6 +319,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--log-folder", default="runs", help="runs go to LOG_FOLDER/ppo/Track-v0_N (keep it outside the work tree)")
     p.add_argument("--cache", help=f"dataset cache (default: ${CACHE_ENV} or the user cache folder)")
     p.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
+    p.add_argument("--learning-rate", type=float, help="PPO's initial learning rate, decaying linearly (default: TrackerConfig's)")
     p.set_defaults(func=cmd_train_tracker)
 
     evaluate = sub.add_parser("eval", help="evaluate models").add_subparsers(dest="eval_command", required=True)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -48,6 +50,8 @@ def test_rotated_or_incomplete_trees_are_refused(tmp_path):
     )
     with pytest.raises(ValueError, match="body 'spine' has euler"):
         load_skeleton(tmp_path / "rot.xml")
-    (tmp_path / "cut.xml").write_text(text.replace('<body name="head" pos="0 0 0.12"/>', ""))
+    without_head = re.sub(r'<body name="head".*?</body>', "", text, count=1, flags=re.S)
+    assert without_head != text
+    (tmp_path / "cut.xml").write_text(without_head)
     with pytest.raises(ValueError, match=r"missing \['head'\]"):
         load_skeleton(tmp_path / "cut.xml")

@@ -44,7 +44,7 @@ class TrackerConfig:
     n_envs: int = 2
     seed: int = 0
     log_folder: str = "runs"
-    learning_rate: float = 1e-4
+    learning_rate: float = 2e-4
     n_steps: int = 2048  # per env
     batch_size: int = 512
     n_epochs: int = 5
