@@ -196,6 +196,82 @@ def cmd_train_tracker(args) -> int:
     return 0
 
 
+def cmd_train_style(args) -> int:
+    from hsn_sim.generator.train_style import StyleTrainConfig, train_style
+
+    config = StyleTrainConfig(
+        cache=str(Path(args.data) if args.data else cache_dir()),
+        epochs=args.epochs,
+        fraction=args.fraction,
+        transfer_loss=not args.no_transfer_loss,
+        seed=args.seed,
+        device=args.device,
+        log_folder=args.log_folder,
+    )
+    run = train_style(config, resume=args.resume)
+    print(f"run folder: {run}; model: {run / 'model.pt'}")
+    return 0
+
+
+def load_motion_or_window(spec: str, cache: Path | None = None):
+    """A motion file (any importable format) or a dataset window id CLIP@START:STOP from the cache."""
+    from hsn_sim.io.load import load_motion
+
+    if Path(spec).exists():
+        return load_motion(spec)
+    if "@" in spec:
+        from hsn_sim.data.dataset import Dataset
+
+        ds = Dataset.load(cache or cache_dir())
+        return ds.window_motion(ds.parse_window_id(spec), canonical=False)
+    raise FileNotFoundError(f"{spec}: neither a motion file nor a window id CLIP@START:STOP")
+
+
+def cmd_style(args) -> int:
+    from hsn_sim.generator.style import StyleModel, default_style_model
+
+    model = StyleModel.load(args.model) if args.model else default_style_model()
+    cache = Path(args.cache) if args.cache else None
+    content = load_motion_or_window(args.content, cache)
+    style = load_motion_or_window(args.style, cache)
+    out = model.transfer(content, style, seed=args.seed)
+    out.save(args.output)
+    print(f"{args.output}: {out}")
+    if args.bvh:
+        from hsn_sim.io.export import write_motion_bvh
+
+        print(write_motion_bvh(out, args.bvh))
+    if args.video:
+        from hsn_sim.sim.reference import ReferenceTrajectory
+        from hsn_sim.viz.render import write_video
+
+        print(write_video(ReferenceTrajectory.from_motion(out), args.video, ghost=out.positions))
+    return 0
+
+
+def cmd_eval_style(args) -> int:
+    import json
+
+    from hsn_sim.data.dataset import Dataset
+    from hsn_sim.generator.evaluate_style import evaluate_style, style_feature_plot
+    from hsn_sim.generator.style import StyleModel
+
+    ds = Dataset.load(Path(args.cache) if args.cache else cache_dir())
+    models = {path: StyleModel.load(path) for path in args.models}
+    reports, classifiers = {}, None
+    for path, model in models.items():
+        result = evaluate_style(model, ds, pairs=args.pairs, seed=args.seed, classifiers=classifiers)
+        classifiers = result.classifiers  # the same classifiers judge every model
+        reports[path] = result.report
+        print(json.dumps({path: result.report}, indent=1))
+    if args.json:
+        Path(args.json).write_text(json.dumps(reports, indent=1))
+    if args.plot:
+        names = args.plot_names.split(",") if args.plot_names else list(models)
+        print(style_feature_plot(dict(zip(names, models.values(), strict=True)), ds, args.plot, seed=args.seed))
+    return 0
+
+
 def _policy_folder(path: str) -> Path:
     """A policy folder, or a training run (its best model is exported into <run>/policy first)."""
     import yaml
@@ -319,8 +395,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--log-folder", default="runs", help="runs go to LOG_FOLDER/ppo/Track-v0_N (keep it outside the work tree)")
     p.add_argument("--cache", help=f"dataset cache (default: ${CACHE_ENV} or the user cache folder)")
     p.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
-    p.add_argument("--learning-rate", type=float, help="PPO's initial learning rate, decaying linearly (default: TrackerConfig's)")
+    p.add_argument(
+        "--learning-rate", type=float, help="PPO's initial learning rate, decaying linearly (default: TrackerConfig's)"
+    )
     p.set_defaults(func=cmd_train_tracker)
+
+    p = train.add_parser("style", help="the short-range content/style model on the cache's training windows")
+    p.add_argument("--data", help=f"dataset cache (default: ${CACHE_ENV} or the user cache folder)")
+    p.add_argument("--epochs", type=int, default=15)
+    p.add_argument("--fraction", type=float, default=1.0, help="share of the training files to use (0.1 .. 1.0)")
+    p.add_argument("--no-transfer-loss", action="store_true", help="ablation: train without L_trn")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
+    p.add_argument("--resume", help="run folder to continue from its last epoch")
+    p.add_argument("--log-folder", default="runs", help="runs go to LOG_FOLDER/style/run_N")
+    p.set_defaults(func=cmd_train_style)
+
+    p = sub.add_parser("style", help="style transfer: the content of one motion in the style of another")
+    p.add_argument("--content", required=True, help="motion file or window id CLIP@START:STOP")
+    p.add_argument("--style", required=True, help="motion file or window id CLIP@START:STOP")
+    p.add_argument("-o", "--output", required=True, help="output Motion (.npz)")
+    p.add_argument("--model", help="style model (default: the pretrained one in policies/style)")
+    p.add_argument("--seed", type=int, help="picks the stretch of a style clip longer than the content")
+    p.add_argument("--bvh", help="also write a BVH")
+    p.add_argument("--video", help="also render the result on the humanoid (mp4)")
+    p.add_argument("--cache", help="dataset cache for window ids")
+    p.set_defaults(func=cmd_style)
 
     evaluate = sub.add_parser("eval", help="evaluate models").add_subparsers(dest="eval_command", required=True)
     p = evaluate.add_parser("tracker", help="success rate and errors of a tracker on references")
@@ -332,6 +432,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--log-folder", default="runs")
     p.add_argument("--cache")
     p.set_defaults(func=cmd_eval_tracker)
+
+    p = evaluate.add_parser("style", help="style model(s) on the held-out windows: reconstruction, transfer, diversity")
+    p.add_argument("models", nargs="+", help="style model files (model.pt); the same classifiers judge them all")
+    p.add_argument("--pairs", type=int, default=300, help="transfer pairs of held-out windows")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", help="write the reports to this file")
+    p.add_argument("--plot", help="PNG of one style-feature dimension (the paper's Fig. 4b) for the given models")
+    p.add_argument("--plot-names", help="comma-separated legend names of the models")
+    p.add_argument("--cache")
+    p.set_defaults(func=cmd_eval_style)
 
     export = sub.add_parser("export", help="export trained models").add_subparsers(dest="export_command", required=True)
     p = export.add_parser("tracker", help="copy a run's model and statistics into a self-describing policy folder")

@@ -1,4 +1,4 @@
-"""Where hsn_sim finds its model file, the user's motion data and its cache.
+"""Where hsn_sim finds its model file and pretrained artifacts, the user's motion data and its cache.
 
 The data folder holds raw motion capture as users downloaded it; the cache holds what
 ``hsn-sim data import`` made of it. Both default to per-user folders and are overridden by
@@ -42,3 +42,11 @@ def cache_dir() -> Path:
     """Folder of imported datasets: ``$HSN_SIM_CACHE`` or the per-user cache folder."""
     env = os.environ.get(CACHE_ENV)
     return Path(env).expanduser() if env else Path(platformdirs.user_cache_dir("hsn_sim"))
+
+
+def policies_dir() -> Path:
+    """Folder of the pretrained artifacts (``policies/``): inside an installed wheel, or the checkout's."""
+    packaged = Path(str(resources.files("hsn_sim"))) / "policies"
+    if packaged.is_dir():
+        return packaged
+    return Path(__file__).resolve().parent.parent / "policies"

@@ -68,7 +68,12 @@ def test_export_load_and_evaluate(tiny_run, tmp_path):
     from hsn_sim.rl.evaluate import evaluate_tracker
 
     root, config, run = tiny_run
-    folder = export_policy(run / "best_model.zip", run / "best_vecnormalize.pkl", tmp_path / "policy", {"future_frames": 2, "termination_distance": 0.3})
+    folder = export_policy(
+        run / "best_model.zip",
+        run / "best_vecnormalize.pkl",
+        tmp_path / "policy",
+        {"future_frames": 2, "termination_distance": 0.3},
+    )
     policy = TrackerPolicy.load(folder)
     library = MotionLibrary.load(root / "lib.npz")
     report = evaluate_tracker(policy, library, videos=tmp_path / "videos", progress=False)
@@ -79,7 +84,12 @@ def test_export_load_and_evaluate(tiny_run, tmp_path):
 
 def test_mismatched_policy_is_refused(tiny_run, tmp_path):
     _, _, run = tiny_run
-    folder = export_policy(run / "best_model.zip", run / "best_vecnormalize.pkl", tmp_path / "policy", {"future_frames": 2, "termination_distance": 0.3})
+    folder = export_policy(
+        run / "best_model.zip",
+        run / "best_vecnormalize.pkl",
+        tmp_path / "policy",
+        {"future_frames": 2, "termination_distance": 0.3},
+    )
     meta = json.loads((folder / "policy.json").read_text())
     (folder / "policy.json").write_text(json.dumps({**meta, "obs_layout_version": 0}))
     with pytest.raises(ValueError, match="observation layout v0"):

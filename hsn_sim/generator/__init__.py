@@ -1,0 +1,1 @@
+"""The hierarchical generator: reference search, short-range style transfer, long-range interpolation."""

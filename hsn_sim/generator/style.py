@@ -1,0 +1,260 @@
+"""Short-range generation: content/style disentanglement fused by a bilinear transform (Xu et al. 2020, Sec. 3.2).
+
+Architecture (paper and its supplementary material; the rest is ours, as stated):
+
+- content encoder phi_ec: Conv1d k=1 (65 -> 128), LeakyReLU, Conv1d k=3 (128 -> 32), Tanh;
+  the moving route c (30 channels, normalised) is appended, so h_c has C_ctn = 62 channels
+  (the paper: "the moving route is treated as a part of the content feature");
+- style encoder phi_es: four Conv1d k=11 (65 -> 128 -> 128 -> 128 -> 32), LeakyReLU inside, Tanh at
+  the end (receptive field 41 frames, about 1.4 s at 30 fps);
+- fusion per time step: B(h_c, h_s) = h_c W h_s^T, W in R^(C_ctn x C_out x C_sty) with C_out = 64
+  (:class:`BilinearFusion`, no bias);
+- decoder phi_d: Conv1d k=3 (64 -> 256), LeakyReLU, Conv1d k=3 (256 -> 65) back to the features.
+
+Inputs are the per-frame features of :mod:`hsn_sim.generator.features` (root-relative joint
+positions and the root's ground velocity in the window's canonical frame), each channel
+normalised by its mean and standard deviation over D_T.
+
+Losses, on normalised features: L_rec (MSE of the reconstruction), L_cst (MSE between the style
+features of two random time steps of each input), L_rte (MSE between the route of the
+reconstruction and the input's), and L_trn for content from window m and style from window n of
+another clip: MSE between the content features of the generated clip and of m (the route
+included) plus MSE between the Gram matrices (over time, divided by its length) of the
+generated clip's and of n's style features. L = L_rec + 0.01 L_cst + 0.5 L_rte + L_trn.
+
+Diversity at generation time comes from the style source: ``transfer(content, style)`` keeps the
+content's actions and route and takes the style of another clip; ``seed`` picks the style window
+when the style motion is longer than the content, and the random style clip in the generator.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from hsn_sim.generator.features import N_FEATURES, N_ROUTE, Normalizer, features_to_positions, motion_features, route
+from hsn_sim.motion import Motion
+from hsn_sim.paths import policies_dir
+from hsn_sim.retarget import fit_skeleton
+
+MODEL_VERSION = 1
+WINDOW = 120
+
+
+@dataclass(frozen=True)
+class StyleNetConfig:
+    content_channels: int = 32
+    style_channels: int = 32
+    fused_channels: int = 64
+    hidden: int = 128
+    decoder_hidden: int = 256
+
+
+class BilinearFusion(nn.Module):
+    """B(h_c, h_s)_o = sum_ij h_c,i W_i,o,j h_s,j per time step, W of shape (C_ctn, C_out, C_sty).
+
+    Computed as the outer product h_c h_s^T flattened and multiplied by W reshaped: one matrix
+    product, many times faster on a CPU than ``torch.nn.Bilinear``'s general trilinear kernel."""
+
+    def __init__(self, content_channels: int, style_channels: int, out_channels: int):
+        super().__init__()
+        self.weight = nn.Parameter(torch.empty(content_channels, out_channels, style_channels))
+        bound = 1.0 / np.sqrt(content_channels * style_channels)
+        nn.init.uniform_(self.weight, -bound, bound)
+
+    def forward(self, h_c: torch.Tensor, h_s: torch.Tensor) -> torch.Tensor:
+        c, o, s = self.weight.shape
+        outer = (h_c[..., :, None] * h_s[..., None, :]).flatten(-2)  # (..., C_ctn * C_sty)
+        return outer @ self.weight.permute(0, 2, 1).reshape(c * s, o)
+
+
+class StyleTransferNet(nn.Module):
+    def __init__(self, config: StyleNetConfig = StyleNetConfig()):
+        super().__init__()
+        self.config = config
+        c = config
+        self.content_encoder = nn.Sequential(
+            nn.Conv1d(N_FEATURES, c.hidden, 1),
+            nn.LeakyReLU(0.2),
+            nn.Conv1d(c.hidden, c.content_channels, 3, padding=1),
+            nn.Tanh(),
+        )
+        layers, width = [], N_FEATURES
+        for k in range(4):
+            out = c.style_channels if k == 3 else c.hidden
+            layers += [nn.Conv1d(width, out, 11, padding=5), nn.Tanh() if k == 3 else nn.LeakyReLU(0.2)]
+            width = out
+        self.style_encoder = nn.Sequential(*layers)
+        self.bilinear = BilinearFusion(c.content_channels + N_ROUTE, c.style_channels, c.fused_channels)
+        self.decoder = nn.Sequential(
+            nn.Conv1d(c.fused_channels, c.decoder_hidden, 3, padding=1),
+            nn.LeakyReLU(0.2),
+            nn.Conv1d(c.decoder_hidden, N_FEATURES, 3, padding=1),
+        )
+
+    # All tensors are (B, T, C); convolutions run on (B, C, T).
+    def content(self, x: torch.Tensor, route_norm: torch.Tensor) -> torch.Tensor:
+        h = self.content_encoder(x.transpose(1, 2)).transpose(1, 2)
+        return torch.cat([h, route_norm], -1)
+
+    def style(self, x: torch.Tensor) -> torch.Tensor:
+        return self.style_encoder(x.transpose(1, 2)).transpose(1, 2)
+
+    def decode(self, h_c: torch.Tensor, h_s: torch.Tensor) -> torch.Tensor:
+        fused = self.bilinear(h_c, h_s)
+        return self.decoder(fused.transpose(1, 2)).transpose(1, 2)
+
+
+class StyleModel:
+    """The network with its feature statistics: the library's face of short-range generation."""
+
+    def __init__(self, net: StyleTransferNet, normalizer: Normalizer, fps: float = 30.0, meta: dict | None = None):
+        self.net = net.eval()
+        self.normalizer = normalizer
+        self.fps = fps
+        self.meta = dict(meta or {})
+        n = normalizer.to_dict()
+        self._mean, self._std = n["mean"], n["std"]
+        self._rmean, self._rstd = n["route_mean"], n["route_std"]
+
+    # --- tensors ---
+    def normalize(self, features: torch.Tensor) -> torch.Tensor:
+        return (features - self._mean) / self._std
+
+    def denormalize(self, x: torch.Tensor) -> torch.Tensor:
+        return x * self._std + self._mean
+
+    def route_of(self, x: torch.Tensor) -> torch.Tensor:
+        """Normalised route of normalised features."""
+        return (route(self.denormalize(x), self.fps) - self._rmean) / self._rstd
+
+    def encode(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(content features with the route, style features) of normalised features (B, T, 65)."""
+        bad = ~torch.isfinite(x).all(-1)
+        if bad.any():
+            b, t = (int(v) for v in torch.nonzero(bad)[0])
+            raise ValueError(f"style model input has NaN or inf at item {b}, frame {t}")
+        return self.net.content(x, self.route_of(x)), self.net.style(x)
+
+    def losses(
+        self, x: torch.Tensor, pair: torch.Tensor, generator: torch.Generator | None = None, transfer_loss: bool = True
+    ) -> dict:
+        """Every loss term for a batch x (B, T, 65, normalised); ``pair[b]`` is the style source of b for L_trn."""
+        h_c, h_s = self.encode(x)
+        rec = self.net.decode(h_c, h_s)
+        T = x.shape[1]
+        i = torch.randint(0, T, (x.shape[0],), generator=generator)
+        j = torch.randint(0, T, (x.shape[0],), generator=generator)
+        b = torch.arange(x.shape[0])
+        terms = {
+            "rec": torch.mean((rec - x) ** 2),
+            "cst": torch.mean((h_s[b, i] - h_s[b, j]) ** 2),
+            "rte": torch.mean((self.route_of(rec) - self.route_of(x)) ** 2),
+        }
+        if transfer_loss:
+            h_s_other = h_s[pair]
+            out = self.net.decode(h_c, h_s_other)
+            c_hat, s_hat = self.encode(out)
+            terms["trn"] = torch.mean((c_hat - h_c) ** 2) + torch.mean((gram(s_hat) - gram(h_s_other)) ** 2)
+        else:
+            terms["trn"] = torch.zeros(())
+        terms["total"] = terms["rec"] + 0.01 * terms["cst"] + 0.5 * terms["rte"] + terms["trn"]
+        return terms
+
+    # --- motions ---
+    def _window_tensor(self, motion: Motion) -> torch.Tensor:
+        if motion.fps != self.fps:
+            raise ValueError(f"the style model works at {self.fps:g} fps, the motion is at {motion.fps:g}")
+        feats = motion_features(motion.positions, motion.fps)
+        return self.normalize(torch.as_tensor(feats, dtype=torch.float32))[None]
+
+    def _to_motion(self, x: torch.Tensor, like: Motion, yaw: float, shift: np.ndarray, provenance: dict) -> Motion:
+        feats = self.denormalize(x[0]).double().numpy()
+        positions = features_to_positions(feats, self.fps)
+        positions = fit_skeleton(positions, canonical_source=True)  # exact bone lengths
+        rot = np.array([[np.cos(-yaw), -np.sin(-yaw), 0.0], [np.sin(-yaw), np.cos(-yaw), 0.0], [0.0, 0.0, 1.0]])
+        positions = (positions - shift) @ rot.T  # back from the canonical frame to the content's place
+        return Motion(positions, like.fps, {**like.provenance, **provenance})
+
+    @torch.no_grad()
+    def reconstruct(self, motion: Motion) -> Motion:
+        """Encode and decode a motion (any length: the network is convolutional in time)."""
+        yaw, shift = motion.canonical_frame_transform(0)
+        x = self._window_tensor(motion.transformed(yaw, shift))
+        h_c, h_s = self.encode(x)
+        return self._to_motion(self.net.decode(h_c, h_s), motion, yaw, shift, {"generated": "reconstruct"})
+
+    @torch.no_grad()
+    def transfer(self, content: Motion, style: Motion, seed: int | None = None) -> Motion:
+        """Content's actions and route in the style of ``style``. For a style clip longer than the content,
+        ``seed`` picks which stretch of it gives the style (the first one without a seed)."""
+        yaw, shift = content.canonical_frame_transform(0)
+        x = self._window_tensor(content.transformed(yaw, shift))
+        s = self._window_tensor(style.canonicalized(0))
+        T = x.shape[1]
+        if s.shape[1] > T:
+            start = int(np.random.default_rng(seed).integers(0, s.shape[1] - T + 1)) if seed is not None else 0
+            s = s[:, start : start + T]
+        h_c, _ = self.encode(x)
+        h_s = self.net.style(s)
+        if h_s.shape[1] < T:  # a shorter style clip: its style, constant in time by L_cst, is repeated
+            reps = -(-T // h_s.shape[1])
+            h_s = h_s.repeat(1, reps, 1)[:, :T]
+        source = {
+            "generated": "style_transfer",
+            "style_source": str(style.provenance.get("source", "")),
+            "style": style.provenance.get("style"),
+        }
+        return self._to_motion(self.net.decode(h_c, h_s), content, yaw, shift, source)
+
+    @torch.no_grad()
+    def style_features(self, motion: Motion) -> np.ndarray:
+        return self.net.style(self._window_tensor(motion.canonicalized(0)))[0].numpy()
+
+    # --- files ---
+    def save(self, path: str | Path) -> None:
+        torch.save(
+            {
+                "model_version": MODEL_VERSION,
+                "kind": "hsn_sim.style",
+                "config": asdict(self.net.config),
+                "state_dict": self.net.state_dict(),
+                "normalizer": self.normalizer.to_dict(),
+                "fps": self.fps,
+                "meta": self.meta,
+            },
+            path,
+        )
+
+    @classmethod
+    def load(cls, path: str | Path) -> StyleModel:
+        try:
+            blob = torch.load(path, map_location="cpu", weights_only=False)
+        except Exception as exc:
+            raise ValueError(f"{path}: not a hsn_sim style model ({type(exc).__name__}: {exc})") from None
+        if not isinstance(blob, dict) or blob.get("kind") != "hsn_sim.style":
+            raise ValueError(f"{path}: not a hsn_sim style model")
+        if blob.get("model_version") != MODEL_VERSION:
+            raise ValueError(
+                f"{path}: style model version {blob.get('model_version')}, this hsn_sim needs version {MODEL_VERSION}; retrain it"
+            )
+        net = StyleTransferNet(StyleNetConfig(**blob["config"]))
+        net.load_state_dict(blob["state_dict"])
+        return cls(net, Normalizer.from_dict(blob["normalizer"]), blob["fps"], blob.get("meta"))
+
+
+def default_style_model() -> StyleModel:
+    """The pretrained model shipped in ``policies/style``."""
+    path = policies_dir() / "style" / "model.pt"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no pretrained style model; train one with `hsn-sim train style` and pass --model")
+    return StyleModel.load(path)
+
+
+def gram(h: torch.Tensor) -> torch.Tensor:
+    """(B, C, C) Gram matrices over time of (B, T, C) features, divided by T."""
+    return h.transpose(1, 2) @ h / h.shape[1]

@@ -1,0 +1,148 @@
+"""The short-range style model: bilinear fusion, losses, overfitting, files, bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from hsn_sim.generator.features import N_FEATURES, Normalizer, features_to_positions, motion_features, window_features
+from hsn_sim.generator.style import MODEL_VERSION, BilinearFusion, StyleModel, StyleNetConfig, StyleTransferNet
+from hsn_sim.generator.train_style import StyleTrainConfig, style_pairs, train_style, training_windows
+
+TINY = StyleNetConfig(content_channels=8, style_channels=8, fused_channels=16, hidden=16, decoder_hidden=32)
+
+
+@pytest.fixture(scope="module")
+def windows(dataset):
+    """(16, 120, 65) features of 16 real training windows from 16 different clips, and their clip ids."""
+    picked, clips = [], []
+    for w in dataset.windows("train", length=120, stride=120):
+        if w.length == 120 and w.clip not in clips and dataset.clips[w.clip].group.startswith("bandai"):
+            picked.append(window_features(dataset.window_motion(w)))
+            clips.append(w.clip)
+        if len(picked) == 16:
+            break
+    return np.stack(picked).astype(np.float32), np.array(clips)
+
+
+def tiny_model(feats: np.ndarray, seed: int = 0) -> StyleModel:
+    torch.manual_seed(seed)
+    return StyleModel(StyleTransferNet(TINY), Normalizer.fit(feats))
+
+
+def test_bilinear_fusion_is_linear_in_each_argument():
+    torch.manual_seed(0)
+    layer = BilinearFusion(5, 3, 4).double()
+    a, b = torch.randn(2, 7, 5, dtype=torch.float64), torch.randn(2, 7, 5, dtype=torch.float64)
+    s, t = torch.randn(2, 7, 3, dtype=torch.float64), torch.randn(2, 7, 3, dtype=torch.float64)
+    torch.testing.assert_close(layer(2.0 * a - 3.0 * b, s), 2.0 * layer(a, s) - 3.0 * layer(b, s))
+    torch.testing.assert_close(layer(a, 0.5 * s + 4.0 * t), 0.5 * layer(a, s) + 4.0 * layer(a, t))
+    # and it is h_c W h_s^T with W of shape (C_ctn, C_out, C_sty)
+    expected = torch.einsum("bti,ioj,btj->bto", a, layer.weight, s)
+    torch.testing.assert_close(layer(a, s), expected)
+
+
+def test_features_round_trip(windows):
+    feats = windows[0][0].astype(np.float64)
+    positions = features_to_positions(feats)
+    np.testing.assert_allclose(motion_features(positions), feats, atol=1e-5)
+
+
+def test_every_loss_term_is_a_finite_scalar(windows):
+    feats, clips = windows
+    model = tiny_model(feats)
+    x = model.normalize(torch.as_tensor(feats[:8]))
+    pair = style_pairs(clips[:8], torch.Generator().manual_seed(0))
+    assert np.all(clips[:8][pair.numpy()] != clips[:8])  # style sources come from other clips
+    terms = model.losses(x, pair)
+    assert set(terms) == {"rec", "cst", "rte", "trn", "total"}
+    for name, value in terms.items():
+        assert value.shape == (), name
+        assert torch.isfinite(value), name
+    total = terms["rec"] + 0.01 * terms["cst"] + 0.5 * terms["rte"] + terms["trn"]
+    torch.testing.assert_close(terms["total"], total)
+    assert model.losses(x, pair, transfer_loss=False)["trn"] == 0
+
+
+def test_tiny_model_overfits_eight_windows(windows):
+    feats, clips = windows
+    torch.set_num_threads(1)
+    model = tiny_model(feats[:8])
+    model.net.train()
+    x = model.normalize(torch.as_tensor(feats[:8]))
+    pair = style_pairs(clips[:8], torch.Generator().manual_seed(0))
+    optimizer = torch.optim.Adam(model.net.parameters(), lr=3e-3)
+    first = None
+    for _ in range(300):
+        terms = model.losses(x, pair)
+        optimizer.zero_grad()
+        terms["total"].backward()
+        optimizer.step()
+        first = first if first is not None else terms["rec"].item()
+    assert terms["rec"].item() < first / 10
+
+
+def test_save_load_gives_identical_outputs(windows, dataset, tmp_path):
+    feats, _ = windows
+    model = tiny_model(feats)
+    model.save(tmp_path / "m.pt")
+    loaded = StyleModel.load(tmp_path / "m.pt")
+    walk = dataset.motion(0).slice(0, 60)
+    np.testing.assert_array_equal(model.reconstruct(walk).positions, loaded.reconstruct(walk).positions)
+
+
+def test_a_model_of_another_version_is_refused(windows, tmp_path):
+    model = tiny_model(windows[0])
+    model.save(tmp_path / "m.pt")
+    blob = torch.load(tmp_path / "m.pt", weights_only=False)
+    blob["model_version"] = MODEL_VERSION + 1
+    torch.save(blob, tmp_path / "new.pt")
+    with pytest.raises(ValueError, match=rf"version {MODEL_VERSION + 1}.*needs version {MODEL_VERSION}"):
+        StyleModel.load(tmp_path / "new.pt")
+    (tmp_path / "junk.pt").write_bytes(b"not a model")
+    with pytest.raises(ValueError, match="junk.pt: not a hsn_sim style model"):
+        StyleModel.load(tmp_path / "junk.pt")
+
+
+def test_nan_input_is_refused_naming_frame_and_joint(windows, dataset):
+    from hsn_sim.motion import Motion, MotionError
+
+    model = tiny_model(windows[0])
+    positions = dataset.motion(0).positions[:40].copy()
+    positions[7, 3, 1] = np.nan
+    with pytest.raises(MotionError, match="frame 7, joint 'neck'"):
+        model.reconstruct(Motion(positions, 30.0))
+    x = model.normalize(torch.as_tensor(windows[0][:2]))
+    x[1, 9, 4] = float("nan")
+    with pytest.raises(ValueError, match="item 1, frame 9"):
+        model.encode(x)
+
+
+def test_outputs_keep_length_place_and_bone_lengths(windows, dataset):
+    from hsn_sim.skeleton import canonical
+
+    model = tiny_model(windows[0])
+    content, style = dataset.motion(0).slice(0, 90), dataset.motion(5)
+    out = model.transfer(content, style, seed=3)
+    assert len(out) == 90 and out.fps == content.fps
+    # the output starts where the content starts (the canonical frame is undone)
+    assert np.linalg.norm(out.positions[0, 0, :2] - content.positions[0, 0, :2]) < 0.5
+    sk = canonical()
+    bones = np.linalg.norm(out.positions[:, 1:] - out.positions[:, sk.parents[1:]], axis=-1)
+    np.testing.assert_allclose(bones, np.broadcast_to(sk.bone_lengths[1:], bones.shape), atol=1e-6)
+    assert out.provenance["generated"] == "style_transfer"
+
+
+def test_training_is_deterministic_and_resumes_exactly(dataset, imported, tmp_path):
+    cache = imported[0]
+    feats, clips = training_windows(dataset, "train", 0.02, seed=0, stride=60)
+    assert len(feats) > 8 and feats.shape[1:] == (120, N_FEATURES)
+    config = StyleTrainConfig(cache=str(cache), epochs=2, fraction=0.02, stride=60, log_folder=str(tmp_path / "a"))
+    run_a = train_style(config, progress=False, net_config=TINY)
+    config_b = StyleTrainConfig(**{**config.__dict__, "epochs": 1, "log_folder": str(tmp_path / "b")})
+    run_b = train_style(config_b, progress=False, net_config=TINY)
+    run_b = train_style(StyleTrainConfig(**{**config_b.__dict__, "epochs": 2}), resume=str(run_b), progress=False)
+    a, b = StyleModel.load(run_a / "model.pt"), StyleModel.load(run_b / "model.pt")
+    for (name, pa), pb in zip(a.net.state_dict().items(), b.net.state_dict().values(), strict=True):
+        torch.testing.assert_close(pa, pb, rtol=0, atol=0, msg=name)
