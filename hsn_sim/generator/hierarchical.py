@@ -1,0 +1,154 @@
+"""The hierarchical generator: reference search, short-range style transfer, long-range transitions.
+
+``generate`` returns [s_S, S^{0,1}, S^1, S^{1,2}, ..., S^L, S^{L,L+1}, s_E] as in the paper: the start
+state, a transition, the first reference window (restyled when a style is asked for), a transition,
+and so on, then a transition into the end state when one is given (without an end state the
+motion ends with S^L). Each transition has N = 40 frames, its first and last being the states it
+joins, so N - 2 new frames go between two pieces.
+
+Placement. The plan is a list of ground goals (the user's, or the paper's random sub-goals). A
+segment towards a goal expects a transition first, which covers about the current root speed
+times (N - 1) / fps; the window is then searched for the remaining distance, started at the end
+of that expected transition and rotated so that its own root displacement points at the goal.
+Goals farther than the bank's longest window are reached through evenly spaced intermediate
+goals.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hsn_sim.generator.interp import InterpModel
+from hsn_sim.generator.search import MemoryBank, Placement, check_goals, random_goals
+from hsn_sim.generator.style import StyleModel
+from hsn_sim.motion import FPS, Motion, facing_directions
+
+
+class HierarchicalGenerator:
+    def __init__(self, bank: MemoryBank, interp: InterpModel, style_model: StyleModel | None = None):
+        self.bank = bank
+        self.interp = interp
+        self.style_model = style_model
+
+    @classmethod
+    def pretrained(cls, bank: MemoryBank | None = None, cache=None) -> HierarchicalGenerator:
+        """The models shipped in ``policies/`` and, by default, a bank of the cache's training windows."""
+        from hsn_sim.data.dataset import Dataset
+        from hsn_sim.generator.interp import default_interp_model
+        from hsn_sim.generator.style import default_style_model
+        from hsn_sim.paths import cache_dir
+
+        if bank is None:
+            bank = MemoryBank.from_dataset(Dataset.load(cache or cache_dir()), "train")
+        return cls(bank, default_interp_model(), default_style_model())
+
+    # --- the plan ---
+    def _start(self, start, rng: np.random.Generator) -> np.ndarray:
+        if start is None:
+            return self.bank.motion(int(rng.integers(len(self.bank)))).positions[:1]
+        positions = start.positions if isinstance(start, Motion) else np.asarray(start, dtype=float)
+        if positions.ndim == 2:
+            positions = positions[None]
+        if positions.shape[1:] != (21, 3):
+            raise ValueError(f"start must be a Motion or a (21, 3) pose, got shape {positions.shape}")
+        if not np.isfinite(positions).all():
+            raise ValueError("start state has NaN or inf")
+        return positions[-2:]
+
+    def _expand(self, here: np.ndarray, goals: np.ndarray) -> list[np.ndarray]:
+        """Goals with intermediate ones wherever a leg is longer than the bank's longest window allows."""
+        out, reach = [], max(self.bank.d_max, 0.5)
+        for g in goals:
+            legs = max(1, int(np.ceil(np.linalg.norm(g - here) / (0.9 * reach))))
+            out += [here + (g - here) * (k / legs) for k in range(1, legs + 1)]
+            here = g
+        return out
+
+    def plan(self, before: np.ndarray, goals: np.ndarray, rng: np.random.Generator, expand: bool = True) -> list[Placement]:
+        n, fps = self.interp.frames, FPS
+        here = before[-1, 0, :2].copy()
+        speed = np.linalg.norm(before[-1, 0, :2] - before[-2, 0, :2]) * fps if len(before) > 1 else 0.0
+        placements = []
+        for goal in self._expand(here, goals) if expand else goals:
+            to_goal = goal - here
+            heading = float(np.arctan2(to_goal[1], to_goal[0])) if np.linalg.norm(to_goal) > 1e-6 else 0.0
+            gap = min(speed * (n - 1) / fps, 0.5 * np.linalg.norm(to_goal))
+            window_start = here + gap * np.array([np.cos(heading), np.sin(heading)])
+            index = self.bank.query(float(np.linalg.norm(goal - window_start)), rng)
+            remaining = goal - window_start
+            heading = float(np.arctan2(remaining[1], remaining[0])) if np.linalg.norm(remaining) > 1e-6 else heading
+            p = self.bank.place(index, window_start, heading, float(np.linalg.norm(remaining)))
+            placements.append(p)
+            placed = self.bank.placed(p).positions
+            here = placed[-1, 0, :2].copy()
+            speed = np.linalg.norm(placed[-1, 0, :2] - placed[-2, 0, :2]) * fps
+        return placements
+
+    def _style_source(self, style, rng: np.random.Generator) -> Motion | None:
+        if style is None:
+            return None
+        if self.style_model is None:
+            raise ValueError("a style was asked for but this generator has no style model")
+        if isinstance(style, Motion):
+            return style
+        if style == "random":
+            labelled = [i for i in range(len(self.bank)) if self.bank.label(i, "style")]
+            if not labelled:
+                raise ValueError(f"memory bank {self.bank.name!r} has no window with a style label")
+            return self.bank.motion(int(rng.choice(labelled)))
+        candidates = self.bank.style_windows(style)
+        if len(candidates) == 0:
+            known = sorted({self.bank.label(i, "style") for i in range(len(self.bank))} - {None})
+            raise ValueError(f"no window of style {style!r} in the memory bank; styles there: {known}")
+        return self.bank.motion(int(rng.choice(candidates)))
+
+    # --- generation ---
+    def generate(
+        self, start=None, end=None, goals=None, segments: int | None = None, style=None, seed: int | None = None
+    ) -> Motion:
+        """A long motion from ``start`` (a Motion, whose last frames are the start state, or a (21, 3) pose;
+        default: the first frame of a random bank window) through ``goals`` ((K, 2) ground points) or
+        ``segments`` random sub-goals, to ``end`` (optional state: a Motion, whose first frames are used, or a pose).
+        ``style``: None (the references as found), "random", a style label of the bank, or a Motion."""
+        rng = np.random.default_rng(seed)
+        before = self._start(start, rng)
+        after = None
+        if end is not None:
+            after = (end.positions if isinstance(end, Motion) else np.asarray(end, dtype=float).reshape(-1, 21, 3))[:2]
+            if not np.isfinite(after).all():
+                raise ValueError("end state has NaN or inf")
+        user_goals = goals is not None
+        if user_goals:
+            goals = check_goals(goals)
+        else:
+            if segments is None or segments < 1:
+                raise ValueError(f"give goals or a number of segments of at least 1 (got segments={segments})")
+            fx, fy = facing_directions(before[-1:])[0]
+            goals = random_goals(before[-1, 0, :2], float(np.arctan2(fy, fx)), segments, self.bank, rng)
+        if after is not None:
+            goals = np.concatenate([goals[:-1], after[:1, 0, :2]]) if segments is not None else goals
+        placements = self.plan(before, goals, rng, expand=user_goals)  # random sub-goals are within reach
+        style_source = self._style_source(style, rng)
+        pieces = []
+        for p in placements:
+            window = self.bank.motion(p.index)
+            if style_source is not None:
+                window = self.style_model.transfer(window, style_source, seed=int(rng.integers(2**31)))
+            pieces.append(window.transformed(p.yaw, p.translation).positions)
+        frames = [before[-1:]]
+        previous = before
+        for piece in pieces:
+            frames += [self.interp.transition(previous, piece), piece]
+            previous = piece
+        if after is not None:
+            frames += [self.interp.transition(previous, after), after[:1]]
+        provenance = {
+            "source": "hsn_sim.generate",
+            "generated": "hierarchical",
+            "seed": seed,
+            "windows": [self.bank.dataset.window_id(self.bank.windows[p.index]) for p in placements],
+            "goals": np.asarray(goals).tolist(),
+            "style": style if isinstance(style, str) or style is None else str(style.provenance.get("source", "motion")),
+            "transition_frames": self.interp.frames,
+        }
+        return Motion(np.concatenate(frames), FPS, provenance)

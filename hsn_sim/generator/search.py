@@ -1,0 +1,136 @@
+"""Reference motion search in a memory bank of real windows (Xu et al. 2020, "Reference Motion Search").
+
+Every window of the bank (M = 120 frames, in its canonical frame: root over the origin, facing +X
+at its first frame) is indexed by d, the distance between its root's ground positions at the first
+and the last frame, and by the direction alpha of that displacement. A segment that must cover a
+distance d_l along a heading theta takes a window with d_l - sigma < d < d_l (sigma = 0.05 m),
+chosen at random among them, rotated by theta - alpha and moved to the segment's start. The
+distances are sorted once, so a query is a binary search: a plan of ten segments takes well under a
+millisecond on a bank of 20,000 windows (``scripts/bench_generate.py``).
+
+Plans: ``random_goals`` draws the paper's L - 1 sub-goals (distances d_l ~ U(d_min, d_max),
+directions ~ U(-pi/2, pi/2) relative to the previous heading); in goal mode the user's ground
+points are the sub-goals, and a goal farther than d_max is reached by several segments.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hsn_sim.data.dataset import Dataset, Window
+from hsn_sim.motion import Motion, facing_directions, rotation_z
+
+SIGMA = 0.05  # m
+
+
+@dataclass(frozen=True)
+class Placement:
+    """A bank window placed in the world: rotate its canonical positions by ``yaw``, then translate."""
+
+    index: int  # into the bank
+    yaw: float
+    translation: np.ndarray
+    target_distance: float
+
+
+class MemoryBank:
+    """Windows of a dataset with their root displacements, ready for distance queries."""
+
+    def __init__(self, dataset: Dataset, windows: list[Window], name: str = "bank"):
+        if not windows:
+            raise ValueError(f"memory bank {name!r} is empty: no window of at least the required length")
+        self.dataset = dataset
+        self.windows = windows
+        self.name = name
+        self.distance, self.alpha = self._displacements()
+        self._order = np.argsort(self.distance, kind="stable")
+        self._sorted = self.distance[self._order]
+        self.d_min, self.d_max = float(self._sorted[0]), float(self._sorted[-1])
+
+    @classmethod
+    def from_dataset(
+        cls, dataset: Dataset, split: str | None = "train", length: int = 120, stride: int = 30, contents: list[str] | None = None
+    ) -> MemoryBank:
+        """Full-length windows of a split (optionally only clips whose content ends with one of ``contents``)."""
+        windows = [
+            w
+            for w in dataset.windows(split, length=length, stride=stride)
+            if w.length == length
+            and (contents is None or any((dataset.clips[w.clip].content or "").endswith("_" + c) for c in contents))
+        ]
+        return cls(dataset, windows, name=f"{split or 'all'}{'/' + ','.join(contents) if contents else ''}")
+
+    def _displacements(self) -> tuple[np.ndarray, np.ndarray]:
+        """Distance and direction (in the window's canonical frame) of each window's root displacement."""
+        distance, alpha = np.empty(len(self.windows)), np.empty(len(self.windows))
+        clips: dict[int, np.ndarray] = {}
+        for k, w in enumerate(self.windows):
+            if w.stop > self.dataset.clips[w.clip].frames:  # an unrolled loop
+                p = self.dataset.window_motion(w, canonical=False).positions[[0, -1]]
+            else:
+                if w.clip not in clips:
+                    clips = {w.clip: self.dataset.motion(w.clip).positions}  # windows come clip by clip
+                p = clips[w.clip][[w.start, w.stop - 1]]
+            disp = p[1, 0, :2] - p[0, 0, :2]
+            fx, fy = facing_directions(p[:1])[0]
+            heading = np.arctan2(fy, fx)
+            distance[k] = np.linalg.norm(disp)
+            alpha[k] = np.arctan2(disp[1], disp[0]) - heading
+        return distance, alpha
+
+    def __len__(self) -> int:
+        return len(self.windows)
+
+    def label(self, index: int, key: str) -> str | None:
+        return getattr(self.dataset.clips[self.windows[index].clip], key)
+
+    def motion(self, index: int) -> Motion:
+        """The window in its canonical frame."""
+        return self.dataset.window_motion(self.windows[index])
+
+    def placed(self, p: Placement) -> Motion:
+        return self.motion(p.index).transformed(p.yaw, p.translation)
+
+    def query(self, d: float, rng: np.random.Generator) -> int:
+        """A random window with d - sigma < distance < d (the nearest one if none is in that band)."""
+        lo, hi = np.searchsorted(self._sorted, [d - SIGMA, d], side="right")
+        if hi > lo:
+            return int(self._order[rng.integers(lo, hi)])
+        k = min(int(np.searchsorted(self._sorted, d)), len(self._sorted) - 1)
+        k = k - 1 if k > 0 and abs(self._sorted[k - 1] - d) < abs(self._sorted[k] - d) else k
+        return int(self._order[k])
+
+    def place(self, index: int, start_xy: np.ndarray, heading: float, target: float) -> Placement:
+        """Window ``index`` rotated so that its displacement points along ``heading``, starting at ``start_xy``."""
+        yaw = float(heading - self.alpha[index]) if self.distance[index] > 1e-3 else float(heading)
+        first = rotation_z(yaw) @ self.motion(index).root_positions[0]
+        return Placement(index, yaw, np.array([start_xy[0] - first[0], start_xy[1] - first[1], 0.0]), target)
+
+    def style_windows(self, style: str) -> np.ndarray:
+        return np.array([i for i, w in enumerate(self.windows) if self.dataset.clips[w.clip].style == style], dtype=int)
+
+
+def random_goals(start_xy: np.ndarray, heading: float, segments: int, bank: MemoryBank, rng: np.random.Generator) -> np.ndarray:
+    """The paper's random sub-goals: (segments, 2) ground points."""
+    if segments < 1:
+        raise ValueError(f"segments must be at least 1, got {segments}")
+    points, here, theta = [], np.asarray(start_xy, dtype=float), heading
+    for _ in range(segments):
+        d = rng.uniform(bank.d_min, bank.d_max)
+        theta = theta + rng.uniform(-np.pi / 2, np.pi / 2)
+        here = here + d * np.array([np.cos(theta), np.sin(theta)])
+        points.append(here)
+    return np.array(points)
+
+
+def check_goals(goals) -> np.ndarray:
+    goals = np.asarray(goals, dtype=float)
+    if goals.ndim != 2 or goals.shape[1] != 2 or len(goals) == 0:
+        raise ValueError(f"goals must be a non-empty list of (x, y) ground points, got shape {goals.shape}")
+    bad = ~np.isfinite(goals).all(axis=1)
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise ValueError(f"goal {k} is not finite: {goals[k].tolist()}")
+    return goals

@@ -1,0 +1,169 @@
+"""Long-range generation: the (gamma, lambda) parameterisation, reference search, the interpolator and
+the hierarchical generator."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from hsn_sim.generator import bones
+from hsn_sim.generator.interp import InterpConfig, InterpModel, Interpolator
+from hsn_sim.generator.search import SIGMA, MemoryBank, check_goals, random_goals
+from hsn_sim.motion import rotation_z
+from hsn_sim.skeleton import canonical
+
+
+def unit(x):
+    return x / x.norm(dim=-1, keepdim=True)
+
+
+def test_parameterisation_matches_the_paper_and_its_ends():
+    torch.manual_seed(0)
+    v1, vn = unit(torch.randn(50, 3, dtype=torch.float64)), unit(torch.randn(50, 3, dtype=torch.float64))
+    gamma, lam = torch.rand(1, 50, dtype=torch.float64) * 1.5 - 0.2, torch.rand(1, 50, dtype=torch.float64) * 2 - 1
+    omega = torch.arccos((v1 * vn).sum(-1))
+    # the paper's double slerp, written out
+    u = (torch.sin((1 - gamma) * omega)[..., None] * v1 + torch.sin(gamma * omega)[..., None] * vn) / torch.sin(omega)[..., None]
+    v3 = torch.linalg.cross(v1, vn) / torch.sin(omega)[..., None]
+    big_l = math.pi / 2
+    paper = (torch.sin((1 - lam) * big_l)[..., None] * u + torch.sin(lam * big_l)[..., None] * v3) / math.sin(big_l)
+    ours = bones.from_params(v1, vn, gamma, lam)
+    torch.testing.assert_close(ours, paper)
+    torch.testing.assert_close(ours.norm(dim=-1), torch.ones(1, 50, dtype=torch.float64))
+    zeros = torch.zeros(1, 50, dtype=torch.float64)
+    torch.testing.assert_close(bones.from_params(v1, vn, zeros, zeros)[0], v1)
+    torch.testing.assert_close(bones.from_params(v1, vn, zeros + 1, zeros)[0], vn)
+    g, lm = bones.to_params(v1, vn, ours)
+    torch.testing.assert_close(bones.from_params(v1, vn, g, lm), ours)
+
+
+def test_parallel_and_antiparallel_bones_give_no_nan():
+    v1 = torch.tensor([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], dtype=torch.float64)
+    for vn in (v1.clone(), -v1):
+        path = bones.slerp_directions(v1, vn, 40)
+        assert torch.isfinite(path).all()
+        torch.testing.assert_close(path[0], v1)
+        torch.testing.assert_close(path[-1], vn, atol=1e-6, rtol=0)
+        torch.testing.assert_close(path.norm(dim=-1), torch.ones(40, 3, dtype=torch.float64))
+        g = torch.full((1, 3), 0.5, dtype=torch.float64)
+        assert torch.isfinite(bones.from_params(v1, vn, g, g)).all()
+
+
+def test_forward_kinematics_keeps_bone_lengths_exactly():
+    torch.manual_seed(1)
+    dirs = unit(torch.randn(7, 20, 3))
+    pos = bones.forward_kinematics(torch.randn(7, 3), dirs)
+    sk = canonical()
+    lengths = (pos[:, 1:] - pos[:, list(sk.parents[1:])]).norm(dim=-1)
+    torch.testing.assert_close(lengths, torch.as_tensor(sk.bone_lengths[1:], dtype=torch.float32).expand(7, -1))
+    torch.testing.assert_close(bones.directions(pos), dirs)
+
+
+@pytest.fixture(scope="module")
+def bank(dataset):
+    return MemoryBank.from_dataset(dataset, "train")
+
+
+def test_bank_distances_and_query_band(bank, dataset):
+    k = 17
+    m = bank.motion(k)
+    assert bank.distance[k] == pytest.approx(np.linalg.norm(m.root_positions[-1, :2] - m.root_positions[0, :2]), abs=1e-6)
+    disp = m.root_positions[-1, :2] - m.root_positions[0, :2]
+    assert bank.alpha[k] == pytest.approx(np.arctan2(disp[1], disp[0]), abs=1e-6)
+    rng = np.random.default_rng(0)
+    for d in (0.5, 1.7, 3.2):
+        i = bank.query(d, rng)
+        assert d - SIGMA < bank.distance[i] < d
+    i = bank.query(1e3, rng)  # beyond the bank: the longest window
+    assert bank.distance[i] == bank.d_max
+
+
+def test_placement_points_the_window_along_the_heading(bank):
+    i = int(np.argmax(bank.distance > 2.0))
+    p = bank.place(i, np.array([1.0, -2.0]), heading=np.pi / 3, target=float(bank.distance[i]))
+    placed = bank.placed(p)
+    np.testing.assert_allclose(placed.root_positions[0, :2], [1.0, -2.0], atol=1e-9)
+    disp = placed.root_positions[-1, :2] - placed.root_positions[0, :2]
+    assert np.arctan2(disp[1], disp[0]) == pytest.approx(np.pi / 3, abs=1e-9)
+
+
+def test_random_goals_turn_at_most_a_right_angle(bank):
+    rng = np.random.default_rng(3)
+    goals = random_goals(np.zeros(2), 0.0, 6, bank, rng)
+    legs = np.diff(np.vstack([np.zeros(2), goals]), axis=0)
+    heading = np.unwrap(np.arctan2(legs[:, 1], legs[:, 0]))
+    assert np.all(np.abs(np.diff(np.concatenate([[0.0], heading]))) <= np.pi / 2 + 1e-9)
+    assert np.all(np.linalg.norm(legs, axis=1) <= bank.d_max + 1e-9)
+    with pytest.raises(ValueError, match="segments must be at least 1"):
+        random_goals(np.zeros(2), 0.0, 0, bank, rng)
+    with pytest.raises(ValueError, match="goal 1 is not finite"):
+        check_goals([[1, 2], [np.nan, 0]])
+
+
+def test_empty_bank_is_refused(dataset):
+    with pytest.raises(ValueError, match="memory bank .* is empty"):
+        MemoryBank(dataset, [], name="nothing")
+
+
+def test_untrained_interpolator_is_the_slerp_baseline_and_equivariant(dataset):
+    from hsn_sim.generator.evaluate_interp import slerp_transition
+    from hsn_sim.generator.train_interp import generate, transition_clips
+
+    clips, _, _ = transition_clips(dataset, "held_out", max_clips=4)
+    clips = torch.as_tensor(clips)
+    net = Interpolator(InterpConfig())  # zero-initialised heads
+    out, full = generate(net, clips)
+    torch.testing.assert_close(out["fused"], slerp_transition(clips), atol=1e-5, rtol=0)
+    assert full.shape == (4, 40, 21, 3)
+    # the world-frame API: moving both sides moves the transition with them
+    model = InterpModel(net)
+    before, after = clips[0, :2].double().numpy(), clips[0, 40:].double().numpy()
+    rot, shift = rotation_z(0.7), np.array([3.0, -1.0, 0.0])
+    base = model.transition(before, after)
+    moved = model.transition(before @ rot.T + shift, after @ rot.T + shift)
+    np.testing.assert_allclose(moved, base @ rot.T + shift, atol=1e-4)
+    with pytest.raises(ValueError, match="after must have shape"):
+        model.transition(before, after[:, :20])
+
+
+def test_generator_structure_and_determinism(bank, tmp_path):
+    from hsn_sim.generator.hierarchical import HierarchicalGenerator
+
+    interp = InterpModel(Interpolator(InterpConfig()))
+    gen = HierarchicalGenerator(bank, interp)
+    start = bank.motion(3).slice(0, 2)
+    end = bank.motion(40).transformed(0.3, (5.0, 2.0, 0.0)).slice(0, 2)
+    a = gen.generate(start=start, end=end, segments=3, seed=7)
+    b = gen.generate(start=start, end=end, segments=3, seed=7)
+    np.testing.assert_array_equal(a.positions, b.positions)
+    assert len(a) == 1 + 3 * (38 + 120) + 38 + 1
+    np.testing.assert_allclose(a.positions[0], start.positions[-1])
+    np.testing.assert_allclose(a.positions[-1], end.positions[0])
+    sk = canonical()
+    lengths = np.linalg.norm(a.positions[:, 1:] - a.positions[:, sk.parents[1:]], axis=-1)
+    assert np.abs(lengths - sk.bone_lengths[1:]).max() < 1e-3
+    c = gen.generate(start=start, goals=[[4.0, 0.0], [4.0, 4.0]], seed=1)
+    assert np.linalg.norm(c.positions[-1, 0, :2] - [4.0, 4.0]) < 1.0  # the last goal is reached
+    with pytest.raises(ValueError, match="segments of at least 1"):
+        gen.generate(start=start, segments=0)
+    with pytest.raises(ValueError, match="goal 0 is not finite"):
+        gen.generate(start=start, goals=[[np.inf, 0.0]])
+    with pytest.raises(ValueError, match="no style model"):
+        gen.generate(start=start, segments=1, style="random")
+
+
+def test_interp_training_resumes_exactly(imported, tmp_path):
+    from hsn_sim.generator.train_interp import InterpTrainConfig, train_interp
+
+    tiny = InterpConfig(hidden=16, fusion_hidden=16)
+    config = InterpTrainConfig(cache=str(imported[0]), epochs=2, max_clips=96, batch_size=32, log_folder=str(tmp_path / "a"))
+    run_a = train_interp(config, progress=False, net_config=tiny)
+    config_b = InterpTrainConfig(**{**config.__dict__, "epochs": 1, "log_folder": str(tmp_path / "b")})
+    run_b = train_interp(config_b, progress=False, net_config=tiny)
+    run_b = train_interp(InterpTrainConfig(**{**config_b.__dict__, "epochs": 2}), resume=str(run_b), progress=False)
+    a, b = InterpModel.load(run_a / "model.pt"), InterpModel.load(run_b / "model.pt")
+    for (name, pa), pb in zip(a.net.state_dict().items(), b.net.state_dict().values(), strict=True):
+        torch.testing.assert_close(pa, pb, rtol=0, atol=0, msg=name)
