@@ -369,6 +369,65 @@ def cmd_eval_interp(args) -> int:
     return 0
 
 
+DEFAULT_GOALS = [(3.0, 0.0), (5.0, 3.0), (2.0, 5.0)]
+WALKS = ["walk", "walk-turn-left", "walk-turn-right"]
+
+
+def demo_bank(cache: Path):
+    """Walking windows of the imported data's training split, or, with nothing imported, the packaged clips."""
+    from hsn_sim.data.dataset import Dataset, list_imports
+    from hsn_sim.generator.search import MemoryBank, packaged_bank
+
+    if list_imports(cache):
+        return MemoryBank.from_dataset(Dataset.load(cache), "train", contents=WALKS)
+    print(f"no imported dataset in {cache}: using the DeepMimic clips of the pybullet package as the memory bank")
+    return packaged_bank()
+
+
+def cmd_demo(args) -> int:
+    import json
+
+    import torch
+
+    from hsn_sim.controller import Controller, ControllerConfig, ZeroPolicy
+    from hsn_sim.generator.hierarchical import HierarchicalGenerator
+    from hsn_sim.generator.interp import default_interp_model
+    from hsn_sim.generator.style import default_style_model
+    from hsn_sim.paths import policies_dir
+    from hsn_sim.rl.policy import TrackerPolicy
+    from hsn_sim.viz.demo import record_video, run_viewer
+    from hsn_sim.viz.render import VideoSettings, has_display
+
+    torch.set_num_threads(1)
+    cache = Path(args.cache) if args.cache else cache_dir()
+    generator = HierarchicalGenerator(demo_bank(cache), default_interp_model(), default_style_model())
+    policy = ZeroPolicy() if args.policy == "zero" else TrackerPolicy.load(args.policy or policies_dir() / "tracker")
+    style = args.style
+    if style and style != "random" and (Path(style).exists() or "@" in style):
+        style = load_motion_or_window(style, cache)
+    controller = Controller(
+        generator,
+        policy,
+        goals=args.goal or DEFAULT_GOALS,
+        style=style,
+        seed=args.seed,
+        duration=args.duration,
+        config=ControllerConfig(reset_on_fall=args.reset_on_fall),
+    )
+    if args.headless:
+        summary = controller.run(args.duration)
+    elif args.video or not has_display():
+        video = args.video or "demo.mp4"
+        summary = record_video(controller, video, args.duration, VideoSettings(camera=args.camera))
+    else:
+        summary = run_viewer(controller, args.duration)
+    text = json.dumps(summary, indent=1)
+    print(text)
+    if args.json:
+        Path(args.json).write_text(text)
+    return 0
+
+
 def _policy_folder(path: str) -> Path:
     """A policy folder, or a training run (its best model is exported into <run>/policy first)."""
     import yaml
@@ -535,6 +594,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     p.add_argument("--cache")
     p.set_defaults(func=cmd_generate)
+
+    p = sub.add_parser("demo", help="the real-time controller: a simulated humanoid walking to goals")
+    p.add_argument("--goal", type=_goal, action="append", help="X,Y ground goal in metres; repeat (default: a built-in scenario)")
+    p.add_argument("--style", help="motion file, window id, style label or 'random' (default: none)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--duration", type=float, default=30.0, help="seconds of simulated time")
+    p.add_argument("--video", help="render to this mp4 (default without a display: demo.mp4)")
+    p.add_argument("--headless", action="store_true", help="neither viewer nor video: just the JSON summary")
+    p.add_argument("--json", help="also write the summary to this file")
+    p.add_argument("--policy", help="tracker policy folder (default: policies/tracker), or 'zero' for PD on the reference")
+    p.add_argument("--camera", default="track", help="track or fixed")
+    p.add_argument("--reset-on-fall", action="store_true", help="put a fallen character back onto the reference")
+    p.add_argument("--cache")
+    p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("style", help="style transfer: the content of one motion in the style of another")
     p.add_argument("--content", required=True, help="motion file or window id CLIP@START:STOP")

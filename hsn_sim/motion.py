@@ -199,16 +199,17 @@ class Motion:
         yaw, shift = self.canonical_frame_transform(frame)
         return self.transformed(yaw, shift)
 
-    def unrolled(self, min_frames: int) -> Motion:
+    def unrolled(self, min_frames: int, turn: float = 0.0) -> Motion:
         """A looping clip (last frame = first pose, moved) repeated until it has at least ``min_frames``.
 
         Each repetition is the previous one carried by the ground-plane rigid motion (yaw and
-        translation) that takes the first frame's root and facing to the last frame's.
+        translation) that takes the first frame's root and facing to the last frame's, turned by a
+        further ``turn`` radians per cycle (a straight walk cycle becomes a curve).
         """
         if len(self) < 3:
             raise MotionError("a looping clip needs at least 3 frames to unroll")
         f0, f1 = self.facing[0], self.facing[-1]
-        yaw = np.arctan2(f1[1], f1[0]) - np.arctan2(f0[1], f0[0])
+        yaw = np.arctan2(f1[1], f1[0]) - np.arctan2(f0[1], f0[0]) + turn
         rot = rotation_z(yaw)
         r0, r1 = self.root_positions[0], self.root_positions[-1]
         shift = np.array([r1[0], r1[1], 0.0]) - rot @ np.array([r0[0], r0[1], 0.0])

@@ -139,7 +139,8 @@ def test_generator_structure_and_determinism(bank, tmp_path):
     a = gen.generate(start=start, end=end, segments=3, seed=7)
     b = gen.generate(start=start, end=end, segments=3, seed=7)
     np.testing.assert_array_equal(a.positions, b.positions)
-    assert len(a) == 1 + 3 * (38 + 120) + 38 + 1
+    assert len(a.provenance["windows"]) == 3
+    assert len(a) == 1 + sum(38 + f for f in a.provenance["window_frames"]) + 38 + 1
     np.testing.assert_allclose(a.positions[0], start.positions[-1])
     np.testing.assert_allclose(a.positions[-1], end.positions[0])
     sk = canonical()

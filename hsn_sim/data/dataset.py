@@ -94,6 +94,31 @@ class Dataset:
                 )
         return cls(clips, arrays)
 
+    @classmethod
+    def from_motions(cls, motions: list[Motion], split: str = "train", group: str = "motions") -> Dataset:
+        """An in-memory dataset of canonical-skeleton motions (labels from their provenance)."""
+        clips, offset = [], 0
+        for m in motions:
+            prov = m.provenance
+            clips.append(
+                Clip(
+                    id=str(prov.get("source", f"motion{len(clips)}")),
+                    dataset="memory",
+                    group=group,
+                    split=split,
+                    frames=len(m),
+                    fps=m.fps,
+                    loop=False,
+                    content=prov.get("content"),
+                    style=prov.get("style"),
+                    description=None,
+                    offset=offset,
+                    meta={"array": 0},
+                )
+            )
+            offset += len(m)
+        return cls(clips, [np.concatenate([m.positions for m in motions]).astype(np.float32)])
+
     def clip_index(self, clip_id: str) -> int:
         for i, c in enumerate(self.clips):
             if c.id == clip_id:

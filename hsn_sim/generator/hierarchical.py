@@ -131,7 +131,7 @@ class HierarchicalGenerator:
         style_source = self._style_source(style, rng)
         pieces = []
         for p in placements:
-            window = self.bank.motion(p.index)
+            window = self.bank.motion(p.index).slice(0, p.frames)
             if style_source is not None:
                 window = self.style_model.transfer(window, style_source, seed=int(rng.integers(2**31)))
             pieces.append(window.transformed(p.yaw, p.translation).positions)
@@ -147,6 +147,7 @@ class HierarchicalGenerator:
             "generated": "hierarchical",
             "seed": seed,
             "windows": [self.bank.dataset.window_id(self.bank.windows[p.index]) for p in placements],
+            "window_frames": [p.frames for p in placements],
             "goals": np.asarray(goals).tolist(),
             "style": style if isinstance(style, str) or style is None else str(style.provenance.get("source", "motion")),
             "transition_frames": self.interp.frames,

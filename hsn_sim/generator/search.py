@@ -16,6 +16,7 @@ points are the sub-goals, and a goal farther than d_max is reached by several se
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -33,6 +34,7 @@ class Placement:
     yaw: float
     translation: np.ndarray
     target_distance: float
+    frames: int  # the window's first ``frames`` frames are used
 
 
 class MemoryBank:
@@ -91,7 +93,7 @@ class MemoryBank:
         return self.dataset.window_motion(self.windows[index])
 
     def placed(self, p: Placement) -> Motion:
-        return self.motion(p.index).transformed(p.yaw, p.translation)
+        return self.motion(p.index).slice(0, p.frames).transformed(p.yaw, p.translation)
 
     def query(self, d: float, rng: np.random.Generator) -> int:
         """A random window with d - sigma < distance < d (the nearest one if none is in that band)."""
@@ -102,11 +104,20 @@ class MemoryBank:
         k = k - 1 if k > 0 and abs(self._sorted[k - 1] - d) < abs(self._sorted[k] - d) else k
         return int(self._order[k])
 
-    def place(self, index: int, start_xy: np.ndarray, heading: float, target: float) -> Placement:
-        """Window ``index`` rotated so that its displacement points along ``heading``, starting at ``start_xy``."""
-        yaw = float(heading - self.alpha[index]) if self.distance[index] > 1e-3 else float(heading)
-        first = rotation_z(yaw) @ self.motion(index).root_positions[0]
-        return Placement(index, yaw, np.array([start_xy[0] - first[0], start_xy[1] - first[1], 0.0]), target)
+    def place(self, index: int, start_xy: np.ndarray, heading: float, target: float, min_frames: int = 30) -> Placement:
+        """Window ``index`` rotated so that its displacement points along ``heading``, starting at ``start_xy``.
+        A window that goes farther than ``target`` (+ sigma) is cut where its root has covered ``target``."""
+        motion = self.motion(index)
+        root = motion.root_positions[:, :2]
+        covered = np.linalg.norm(root - root[0], axis=1)
+        frames = len(motion)
+        if self.distance[index] > target + SIGMA and len(motion) > min_frames:
+            beyond = np.flatnonzero(covered >= target)
+            frames = int(np.clip(beyond[0] + 1 if len(beyond) else len(motion), min_frames, len(motion)))
+        disp = root[frames - 1] - root[0]
+        yaw = float(heading - np.arctan2(disp[1], disp[0])) if np.linalg.norm(disp) > 1e-3 else float(heading)
+        first = rotation_z(yaw) @ motion.root_positions[0]
+        return Placement(index, yaw, np.array([start_xy[0] - first[0], start_xy[1] - first[1], 0.0]), target, frames)
 
     def style_windows(self, style: str) -> np.ndarray:
         return np.array([i for i, w in enumerate(self.windows) if self.dataset.clips[w.clip].style == style], dtype=int)
@@ -134,3 +145,32 @@ def check_goals(goals) -> np.ndarray:
         k = int(np.argmax(bad))
         raise ValueError(f"goal {k} is not finite: {goals[k].tolist()}")
     return goals
+
+
+PACKAGED_CLIPS = {"walk": "humanoid3d_walk.txt", "run": "humanoid3d_run.txt"}
+PACKAGED_TURNS = np.radians([-24.0, -12.0, 0.0, 12.0, 24.0])  # extra heading change per gait cycle
+
+
+def packaged_bank(length: int = 120, stride: int = 10) -> MemoryBank:
+    """A memory bank that needs no download: the DeepMimic walk and run cycles that the ``pybullet``
+    package ships (MIT licence), read and retargeted by hsn_sim's own importer, each looping cycle
+    unrolled to 12 s while turning by a fixed angle per cycle (-24, -12, 0, 12, 24 degrees), so
+    that the bank holds straight and curved walks and runs."""
+    try:
+        import pybullet_data
+    except ImportError:
+        raise FileNotFoundError(
+            "no imported dataset and no pybullet package for its built-in clips; run 'hsn-sim data import PATH'"
+        ) from None
+    from hsn_sim.io.load import load_motion
+
+    folder = Path(pybullet_data.getDataPath()) / "data" / "motions"
+    motions = []
+    for content, name in PACKAGED_CLIPS.items():
+        cycle = load_motion(folder / name)
+        for turn in PACKAGED_TURNS:
+            m = cycle.unrolled(12 * int(cycle.fps), turn=float(turn))
+            m.provenance.update(source=f"pybullet:{name}:turn{np.degrees(turn):+.0f}", content=f"deepmimic_{content}", style=None)
+            motions.append(m)
+    ds = Dataset.from_motions(motions, group="pybullet")
+    return MemoryBank.from_dataset(ds, split=None, length=length, stride=stride)

@@ -1,0 +1,80 @@
+"""The real-time controller, headless, with PD-on-reference control and an untrained interpolator
+(the checks are about the loop, not about the quality of the models)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hsn_sim.controller import Controller, ControllerConfig, ZeroPolicy
+from hsn_sim.generator.hierarchical import HierarchicalGenerator
+from hsn_sim.generator.interp import InterpConfig, InterpModel, Interpolator
+from hsn_sim.generator.search import MemoryBank, packaged_bank
+
+
+@pytest.fixture(scope="module")
+def generator(dataset):
+    bank = MemoryBank.from_dataset(dataset, "train", contents=["walk"])
+    return HierarchicalGenerator(bank, InterpModel(Interpolator(InterpConfig())))
+
+
+def test_headless_scenario_summary_matches_the_recorded_trajectory(generator):
+    goals = [[2.5, 0.0], [3.5, 2.0]]
+    c = Controller(generator, ZeroPolicy(), goals=goals, seed=0, duration=8.0)
+    summary = c.run(8.0, stop_when_done=False, stop_on_fall=False)
+    qpos = np.array(c.log.qpos)
+    assert summary["simulated_seconds"] == pytest.approx(len(qpos) / 30)
+    assert summary["underruns"] == 0
+    assert summary["planning_ms"]["count"] >= 1
+    for g, report in zip(goals, summary["goals"], strict=True):
+        dist = np.linalg.norm(qpos[:, :2] - np.asarray(g), axis=1)
+        assert report["closest_m"] == pytest.approx(dist.min())
+        if report["reached"]:
+            first = int(np.argmax(dist < c.config.goal_radius))
+            assert report["time_s"] == pytest.approx((first + 1) / 30)
+    assert summary["mean_body_error_m"] == pytest.approx(np.mean(c.log.body_error))
+    # the reference itself leads to the goals in order
+    ref_root = c.positions[:, 0, :2]
+    for g in goals:
+        assert np.linalg.norm(ref_root - g, axis=1).min() < 0.5
+
+
+def test_goal_change_replans_without_a_jump(generator, dataset):
+    c = Controller(generator, ZeroPolicy(), goals=[[3.0, 0.0]], seed=1, config=ControllerConfig(reset_on_fall=True))
+    for _ in range(45):
+        c.step()
+    cut = c.frame + c.policy.future_frames + c.config.keep_after_replan
+    c.set_goals([[1.0, 3.0]])
+    jumps = np.linalg.norm(np.diff(c.positions, axis=0), axis=-1).max(-1)  # (T - 1,) largest joint step
+    real = np.concatenate(
+        [
+            np.linalg.norm(np.diff(dataset.motion(i).positions, axis=0), axis=-1).max(-1)
+            for i, clip in enumerate(dataset.clips)
+            if clip.split == "held_out"
+        ]
+    )
+    p99 = np.percentile(real, 99)
+    assert jumps[cut - 3 : cut + 3].max() < p99
+    assert np.linalg.norm(c.positions[:, 0, :2] - [1.0, 3.0], axis=1).min() < 0.5  # replanned towards the new goal
+
+
+def test_bad_goals_are_refused(generator):
+    with pytest.raises(ValueError, match="goal 1 is not finite"):
+        Controller(generator, ZeroPolicy(), goals=[[1.0, 0.0], [np.nan, 2.0]])
+    with pytest.raises(ValueError, match="goal 0 .* is 6[0-9.]* m from the previous point; the limit is 50 m"):
+        Controller(generator, ZeroPolicy(), goals=[[60.0, 0.0]])
+    with pytest.raises(ValueError, match="out of reach within 10 s"):
+        Controller(generator, ZeroPolicy(), goals=[[10.0, 0.0], [10.0, 10.0]], duration=10.0)
+
+
+def test_packaged_bank_needs_no_dataset():
+    bank = packaged_bank()
+    contents = {bank.label(i, "content") for i in range(len(bank))}
+    assert contents == {"deepmimic_walk", "deepmimic_run"}
+    # curved unrolls: windows whose facing turns, in both directions
+    turns = []
+    for i in range(0, len(bank), 7):
+        f = bank.motion(i).facing
+        turns.append(np.arctan2(f[-1, 1], f[-1, 0]) - np.arctan2(f[0, 1], f[0, 0]))
+    turns = np.angle(np.exp(1j * np.array(turns)))
+    assert turns.min() < -0.3 and turns.max() > 0.3
