@@ -128,8 +128,7 @@ class Dataset:
     def motion(self, i: int) -> Motion:
         c = self.clips[i]
         positions = np.asarray(self._positions[c.meta["array"]][c.offset : c.offset + c.frames], dtype=np.float64)
-        prov = {"source": c.id, "dataset": c.dataset, "group": c.group, "split": c.split, "content": c.content, "style": c.style}
-        return Motion(positions, c.fps, prov)
+        return Motion(positions, c.fps, _provenance(c))
 
     def windows(
         self, split: str | None = None, length: int = WINDOW, stride: int = STRIDE, min_length: int = MIN_WINDOW
@@ -148,10 +147,12 @@ class Dataset:
 
     def window_motion(self, w: Window, canonical: bool = True) -> Motion:
         """The window as a Motion, by default in the canonical frame (root over the origin, facing +X at its first frame)."""
-        motion = self.motion(w.clip)
-        if w.stop > len(motion):
-            motion = motion.unrolled(w.stop)
-        window = motion.slice(w.start, w.stop)
+        c = self.clips[w.clip]
+        if w.stop > c.frames:
+            window = self.motion(w.clip).unrolled(w.stop).slice(w.start, w.stop)
+        else:  # only the window's frames are read and checked, not the whole clip's
+            positions = np.asarray(self._positions[c.meta["array"]][c.offset + w.start : c.offset + w.stop], dtype=np.float64)
+            window = Motion(positions, c.fps, {**_provenance(c), "frame_start": w.start, "frame_stop": w.stop})
         return window.canonicalized(0) if canonical else window
 
     def window_id(self, w: Window) -> str:
@@ -192,6 +193,10 @@ class Dataset:
             if label is not None:
                 out.setdefault(label, Counter())[c.split] += 1
         return {k: dict(v) for k, v in sorted(out.items())}
+
+
+def _provenance(c: Clip) -> dict:
+    return {"source": c.id, "dataset": c.dataset, "group": c.group, "split": c.split, "content": c.content, "style": c.style}
 
 
 def read_index(folder: Path) -> dict:

@@ -4,6 +4,8 @@
   sequence; per predicted frame the mean joint position error (m), for the model, linear
   interpolation of the positions, per-bone slerp of the directions (with the root interpolated
   linearly) and, if given, the ablation that predicts positions directly;
+- every model both as trained and with :func:`hsn_sim.generator.interp.blend_seams` (what
+  ``InterpModel.transition`` returns);
 - bone lengths: the largest deviation from the canonical lengths over every predicted frame;
 - seams: the joint velocity change |v(t+) - v(t-)| (m/s, largest over joints) at a transition's first
   and last frames, against the 99th percentile of the same quantity over every frame of the real
@@ -22,7 +24,7 @@ import torch
 
 from hsn_sim.data.dataset import Dataset
 from hsn_sim.generator.bones import directions, forward_kinematics, slerp_directions
-from hsn_sim.generator.interp import InterpModel
+from hsn_sim.generator.interp import InterpModel, blend_seams
 from hsn_sim.generator.train_interp import generate, transition_clips
 from hsn_sim.metrics import foot_skating, jerk
 from hsn_sim.motion import FPS, Motion, rotation_z
@@ -66,15 +68,21 @@ def evaluate_transitions(models: dict[str, InterpModel], ds: Dataset, max_clips:
     }
     bone_error, seams = {}, {}
     sk = canonical()
+    n = first.frames
+    start, end = clips[:, 1], clips[:, n]
+    v_start, v_end = start - clips[:, 0], clips[:, n + 1] - end
+    predictions = {"linear": linear_transition(clips), "slerp": slerp_transition(clips)}
     for name, model in models.items():
-        out, full = generate(model.net, clips)
-        errors[name] = per_frame_error(out["fused"], clips)
-        p = out["fused"].double().numpy()
+        out, _ = generate(model.net, clips)
+        predictions[f"{name}, no seam blending"] = out["fused"]
+        predictions[name] = blend_seams(start, end, v_start, v_end, out["fused"])
+    for name, inner in predictions.items():
+        errors[name] = per_frame_error(inner, clips)
+        p = inner.double().numpy()
         bones = np.linalg.norm(p[..., 1:, :] - p[..., sk.parents[1:], :], axis=-1)
         bone_error[name] = float(np.abs(bones - sk.bone_lengths[1:]).max())
-        n = model.frames
-        seq = torch.cat([clips[:, :1], full, clips[:, n + 1 :]], 1).double().numpy()  # before, N frames, after
-        change = np.stack([velocity_change(s) for s in seq])  # (K, N): inner frames of N + 2
+        seq = torch.cat([clips[:, :2], inner, clips[:, n:]], 1).double().numpy()  # before, start, inner, end, after
+        change = np.stack([velocity_change(s) for s in seq])  # (K, N): the N frames from start to end
         seams[name] = {"start": change[:, 0], "end": change[:, -1]}
     real = np.concatenate(
         [velocity_change(ds.motion(i).positions) for i, c in enumerate(ds.clips) if c.split == "held_out" and c.frames > 3]
@@ -96,7 +104,7 @@ def evaluate_transitions(models: dict[str, InterpModel], ds: Dataset, max_clips:
             for k, v in seams.items()
         },
     }
-    for k in models:
+    for k in predictions:
         base = min(report["mean_error_mm"]["linear"], report["mean_error_mm"]["slerp"])
         report.setdefault("reduction_vs_best_baseline", {})[k] = 1.0 - report["mean_error_mm"][k] / base
     return report

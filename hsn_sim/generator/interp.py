@@ -153,6 +153,28 @@ class Discriminator(nn.Module):
         return self.out(self.blocks(nn.functional.leaky_relu(self.inp(x), 0.2)).mean(-1))[:, 0]
 
 
+SEAM_FRAMES = 10
+
+
+def blend_seams(
+    start: torch.Tensor, end: torch.Tensor, v_start: torch.Tensor, v_end: torch.Tensor, inner: torch.Tensor
+) -> torch.Tensor:
+    """Continue the motion's velocity through both seams (a step applied to the network's output).
+
+    The first predicted frame should be start + v_start and the last end - v_end; the misses are
+    spread over the first and last ``SEAM_FRAMES`` frames with weights (1 - k / SEAM_FRAMES)^2,
+    then the bone directions of the corrected positions are put back onto the canonical bone
+    lengths by forward kinematics, so the bones stay exact. States (B, 21, 3), inner (B, N - 2, 21, 3)."""
+    n = inner.shape[1]
+    k = torch.arange(n, dtype=inner.dtype)
+    w_start = (1.0 - k / SEAM_FRAMES).clamp_min(0.0) ** 2
+    w_end = w_start.flip(0)
+    miss_start = start + v_start - inner[:, 0]
+    miss_end = end - v_end - inner[:, -1]
+    corrected = inner + w_start[None, :, None, None] * miss_start[:, None] + w_end[None, :, None, None] * miss_end[:, None]
+    return forward_kinematics(corrected[..., 0, :], directions(corrected))
+
+
 def position_loss(pred: torch.Tensor, truth: torch.Tensor) -> torch.Tensor:
     return torch.mean(torch.sum((pred - truth) ** 2, -1)) / POSITION_SCALE**2
 
@@ -189,7 +211,7 @@ class InterpModel:
         vs = s - canon(before[-2]) if len(before) > 1 else np.zeros_like(s)
         ve = canon(after[1]) - e if len(after) > 1 else np.zeros_like(e)
         tensors = [torch.as_tensor(a[None], dtype=torch.float32) for a in (s, e, vs, ve)]
-        out = self.net(*tensors)["fused"][0].double().numpy()
+        out = blend_seams(*tensors, self.net(*tensors)["fused"])[0].double().numpy()
         return (out - shift) @ rot  # back to the world frame
 
     def save(self, path: str | Path) -> None:

@@ -2,8 +2,13 @@
 
 Architecture (paper and its supplementary material; the rest is ours, as stated):
 
-- content encoder phi_ec: Conv1d k=1 (65 -> 128), LeakyReLU, Conv1d k=3 (128 -> 32), Tanh;
-  the moving route c (30 channels, normalised) is appended, so h_c has C_ctn = 62 channels
+- content encoder phi_ec: Conv1d k=1 (65 -> 128), LeakyReLU, Conv1d k=3 (128 -> 16),
+  instance normalisation over time, Tanh. The normalisation is ours: it removes each content
+  channel's mean and spread over the clip, which is where a motion's style lives (posture offsets,
+  amplitudes); without it the content code carries the whole motion and the decoder learns to
+  ignore the style branch (a model trained without it transferred no style at all: the style
+  classifier still recognised the content's style in 94 % of the outputs);
+  the moving route c (30 channels, normalised) is appended, so h_c has C_ctn = 46 channels
   (the paper: "the moving route is treated as a part of the content feature");
 - style encoder phi_es: four Conv1d k=11 (65 -> 128 -> 128 -> 128 -> 32), LeakyReLU inside, Tanh at
   the end (receptive field 41 frames, about 1.4 s at 30 fps);
@@ -41,13 +46,13 @@ from hsn_sim.motion import Motion
 from hsn_sim.paths import policies_dir
 from hsn_sim.retarget import fit_skeleton
 
-MODEL_VERSION = 1
+MODEL_VERSION = 2
 WINDOW = 120
 
 
 @dataclass(frozen=True)
 class StyleNetConfig:
-    content_channels: int = 32
+    content_channels: int = 16
     style_channels: int = 32
     fused_channels: int = 64
     hidden: int = 128
@@ -81,6 +86,7 @@ class StyleTransferNet(nn.Module):
             nn.Conv1d(N_FEATURES, c.hidden, 1),
             nn.LeakyReLU(0.2),
             nn.Conv1d(c.hidden, c.content_channels, 3, padding=1),
+            nn.InstanceNorm1d(c.content_channels),
             nn.Tanh(),
         )
         layers, width = [], N_FEATURES

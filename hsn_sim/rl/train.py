@@ -44,7 +44,8 @@ class TrackerConfig:
     n_envs: int = 2
     seed: int = 0
     log_folder: str = "runs"
-    learning_rate: float = 2e-4
+    learning_rate: float = 5e-5
+    target_kl: float | None = 0.1  # stop an update's epochs early beyond 1.5x this KL
     n_steps: int = 2048  # per env
     batch_size: int = 512
     n_epochs: int = 5
@@ -59,6 +60,11 @@ class TrackerConfig:
     eval_every: int = 50_000
     eval_episodes: int = 10
     device: str = "cpu"
+
+
+def learning_rate_schedule(config: TrackerConfig):
+    """Linear decay of the learning rate over the run's timesteps, to 5 % of it."""
+    return lambda progress: config.learning_rate * max(progress, 0.05)
 
 
 def make_env(library: MotionLibrary, config: TrackerConfig, seed: int):
@@ -116,13 +122,21 @@ def train_tracker(config: TrackerConfig, resume: str | None = None, progress_bar
         model_path, stats_path, _ = latest_checkpoint(run)
         envs = VecNormalize.load(str(stats_path), envs)
         envs.training = True
-        model = PPO.load(model_path, env=envs, device=config.device)
+        # hyperparameters come from config.yml, so a run can also be continued with changed ones
+        schedule = learning_rate_schedule(config)
+        model = PPO.load(
+            model_path,
+            env=envs,
+            device=config.device,
+            custom_objects={"learning_rate": schedule, "lr_schedule": schedule, "target_kl": config.target_kl},
+        )
     else:
         envs = VecNormalize(envs, norm_obs=True, norm_reward=False, gamma=config.gamma)
         model = PPO(
             "MlpPolicy",
             envs,
-            learning_rate=lambda progress: config.learning_rate * max(progress, 0.05),
+            learning_rate=learning_rate_schedule(config),
+            target_kl=config.target_kl,
             n_steps=config.n_steps,
             batch_size=config.batch_size,
             n_epochs=config.n_epochs,
