@@ -30,6 +30,9 @@ def test_wheel_contains_the_model(wheel):
     assert "hsn_sim/data/joint_maps/bandai.json" in names
     packaged = zipfile.ZipFile(wheel).read("hsn_sim/assets/humanoid.xml")
     assert packaged == (ROOT / "assets" / "humanoid.xml").read_bytes()
+    for artifact in (ROOT / "policies").rglob("*"):  # the pretrained models travel with the package
+        if artifact.is_file():
+            assert f"hsn_sim/policies/{artifact.relative_to(ROOT / 'policies').as_posix()}" in names
 
 
 def test_installed_package_finds_its_model_from_anywhere(wheel, tmp_path):
@@ -39,7 +42,11 @@ def test_installed_package_finds_its_model_from_anywhere(wheel, tmp_path):
     subprocess.run([str(python), "-m", "pip", "install", "-q", "--no-deps", "--force-reinstall", str(wheel)], check=True)
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
-    code = "from hsn_sim.skeleton import canonical; s = canonical(); print(s.source); print(s.num_joints)"
+    code = (
+        "from hsn_sim.skeleton import canonical; from hsn_sim.paths import policies_dir; "
+        "s = canonical(); print(s.source); print(s.num_joints); print(policies_dir())"
+    )
     out = subprocess.run([str(python), "-c", code], cwd=elsewhere, capture_output=True, text=True, check=True).stdout.split()
     assert out[1] == "21"
     assert str(env) in out[0] and out[0].endswith("hsn_sim/assets/humanoid.xml")
+    assert str(env) in out[2] and out[2].endswith("hsn_sim/policies")
