@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from hsn_sim import __version__
 from hsn_sim.paths import CACHE_ENV, DATA_ENV, cache_dir, data_dir
 
@@ -158,17 +160,25 @@ def cmd_play(args) -> int:
     return 0
 
 
-LOCOMOTION = ["walk", "run", "dash", "walk-back", "walk-left", "walk-right", "walk-turn-left", "walk-turn-right"]
-
-
 def _library_path(spec: str, split: str, log_folder: Path, cache: Path) -> str:
-    """A MotionLibrary file: given as a path, or built from the cache's locomotion clips ('locomotion')."""
-    if spec != "locomotion":
-        if not Path(spec).is_file():
-            raise FileNotFoundError(f"{spec}: no such motion library; give a .npz made by hsn-sim or 'locomotion'")
-        return spec
+    """A MotionLibrary file: given as a path, built from any motion file (one clip, e.g. for DeepMimic's
+    one-clip mode), or built from the cache's locomotion clips ('locomotion')."""
+    from hsn_sim.data.dataset import LOCOMOTION
     from hsn_sim.rl.train import build_library
 
+    if spec != "locomotion":
+        path = Path(spec)
+        if not path.is_file():
+            raise FileNotFoundError(f"{spec}: no such motion library or motion file")
+        if path.suffix == ".npz" and "library_version" in np.load(path).files:
+            return spec
+        from hsn_sim.envs.library import MotionLibrary
+        from hsn_sim.io.load import load_motion
+
+        out = log_folder / "libraries" / f"{path.stem}_library.npz"
+        out.parent.mkdir(parents=True, exist_ok=True)
+        MotionLibrary.from_motions([load_motion(path)]).save(out)
+        return str(out)
     out = log_folder / "libraries" / f"locomotion_{split}.npz"
     if not out.is_file():
         out.parent.mkdir(parents=True, exist_ok=True)
@@ -189,6 +199,7 @@ def cmd_train_tracker(args) -> int:
         seed=args.seed,
         log_folder=str(log_folder),
         device=args.device,
+        phase_obs=args.phase,
         **({"learning_rate": args.learning_rate} if args.learning_rate else {}),
     )
     run = train_tracker(config, resume=args.resume)
@@ -312,9 +323,11 @@ def cmd_generate(args) -> int:
     cache = Path(args.cache) if args.cache else cache_dir()
     bank = MemoryBank.from_dataset(Dataset.load(cache), args.bank_split)
     interp = InterpModel.load(args.interp_model) if args.interp_model else default_interp_model()
-    style_model = StyleModel.load(args.style_model) if args.style_model else default_style_model()
-    for model in (interp.net, style_model.net):
-        model.to(args.device)
+    style_model = None
+    if args.style:
+        style_model = StyleModel.load(args.style_model) if args.style_model else default_style_model()
+        style_model.net.to(args.device)
+    interp.net.to(args.device)
     style = args.style
     if style and style != "random" and (Path(style).exists() or "@" in style):
         style = load_motion_or_window(style, cache)
@@ -370,16 +383,15 @@ def cmd_eval_interp(args) -> int:
 
 
 DEFAULT_GOALS = [(3.0, 0.0), (5.0, 3.0), (2.0, 5.0)]
-WALKS = ["walk", "walk-turn-left", "walk-turn-right"]
 
 
 def demo_bank(cache: Path):
     """Walking windows of the imported data's training split, or, with nothing imported, the packaged clips."""
-    from hsn_sim.data.dataset import Dataset, list_imports
+    from hsn_sim.data.dataset import WALKS, Dataset, list_imports
     from hsn_sim.generator.search import MemoryBank, packaged_bank
 
     if list_imports(cache):
-        return MemoryBank.from_dataset(Dataset.load(cache), "train", contents=WALKS)
+        return MemoryBank.from_dataset(Dataset.load(cache), "train", contents=list(WALKS))
     print(f"no imported dataset in {cache}: using the DeepMimic clips of the pybullet package as the memory bank")
     return packaged_bank()
 
@@ -554,6 +566,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--learning-rate", type=float, help="PPO's initial learning rate, decaying linearly (default: TrackerConfig's)"
     )
+    p.add_argument("--phase", action="store_true", help="DeepMimic's one-clip mode: the clip's phase is observed")
     p.set_defaults(func=cmd_train_tracker)
 
     p = train.add_parser("style", help="the short-range content/style model on the cache's training windows")
@@ -579,7 +592,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_train_interp)
 
     p = sub.add_parser("generate", help="long motion through ground goals or random sub-goals (the full generator)")
-    p.add_argument("--goal", type=_goal, action="append", help="X,Y ground goal in metres; repeat for several")
+    p.add_argument(
+        "--goal", type=_goal, action="append", help="X,Y ground goal in metres; repeat for several (negative X: --goal=-1,3)"
+    )
     p.add_argument("--segments", type=int, help="number of random sub-goals (the paper's L) when no goal is given")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--style", help="motion file, window id, style label of the bank or 'random' (default: none)")

@@ -195,6 +195,11 @@ class Dataset:
         return {k: dict(v) for k, v in sorted(out.items())}
 
 
+# Content labels (after their dataset prefix, e.g. "dataset-2_walk") of the clips that move the character.
+LOCOMOTION = ("walk", "run", "dash", "walk-back", "walk-left", "walk-right", "walk-turn-left", "walk-turn-right")
+WALKS = ("walk", "walk-turn-left", "walk-turn-right")
+
+
 def _provenance(c: Clip) -> dict:
     return {"source": c.id, "dataset": c.dataset, "group": c.group, "split": c.split, "content": c.content, "style": c.style}
 

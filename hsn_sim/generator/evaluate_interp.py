@@ -12,7 +12,9 @@
   D_R clips;
 - the paper's Fig. 6b: the right foot's height through one transition, its end state rotated about
   the vertical by several angles;
-- full sequences from ``HierarchicalGenerator``: foot skating and jerk next to the real D_R clips, and
+- full sequences from ``HierarchicalGenerator`` (goals 3 m apart, so they walk): foot skating and
+  jerk next to the real D_R locomotion clips of Bandai-Namco (walks, runs, turns; standing clips would
+  flatter the comparison), and
   diversity (std over 20 seeds with the same start and goals of root-relative joint coordinates in
   the start's canonical frame, averaged over joints, coordinates and frames).
 """
@@ -22,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from hsn_sim.data.dataset import Dataset
+from hsn_sim.data.dataset import LOCOMOTION, Dataset
 from hsn_sim.generator.bones import directions, forward_kinematics, slerp_directions
 from hsn_sim.generator.interp import InterpModel, blend_seams
 from hsn_sim.generator.train_interp import generate, transition_clips
@@ -180,7 +182,13 @@ def evaluate_sequences(generator, ds: Dataset, conditions: int = 5, samples: int
         outs = [generator.generate(start=start, goals=goals, style=style, seed=1000 * c + s) for s in range(samples)]
         sequences += outs
         spreads.append(np.stack([_canonical_root_relative(m) for m in outs]).std(axis=0).mean())
-    real = [ds.motion(i) for i, clip in enumerate(ds.clips) if clip.split == "held_out" and clip.group.startswith("bandai")]
+    real = [
+        ds.motion(i)
+        for i, clip in enumerate(ds.clips)
+        if clip.split == "held_out"
+        and clip.group.startswith("bandai")
+        and any((clip.content or "").endswith("_" + c) for c in LOCOMOTION)
+    ]
 
     def stats(motions):
         skate = [foot_skating(m.foot_positions, m.fps) for m in motions]
@@ -195,7 +203,7 @@ def evaluate_sequences(generator, ds: Dataset, conditions: int = 5, samples: int
         "sequences": len(sequences),
         "seconds_each": float(np.mean([m.duration for m in sequences])),
         "generated": generated,
-        "real_held_out_bandai": reference,
+        "real_held_out_bandai_locomotion": reference,
         "ratio_to_real": {k: generated[k] / reference[k] for k in generated},
         "diversity_full_m": float(np.mean(spreads)),
         "diversity_conditions": conditions,

@@ -110,7 +110,7 @@ def export_policy(model_zip: Path, stats: Path, out: Path, config: dict, extra: 
         "env_id": ENV_ID,
         "obs_layout_version": OBS_LAYOUT_VERSION,
         "future_frames": config["future_frames"],
-        "phase_obs": False,
+        "phase_obs": bool(config.get("phase_obs", False)),
         "termination_distance": config["termination_distance"],
         "humanoid_sha256": load_humanoid().xml_sha256,
         "packages": package_versions(),

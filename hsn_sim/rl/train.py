@@ -56,6 +56,7 @@ class TrackerConfig:
     net_arch: list[int] = field(default_factory=lambda: [512, 256])
     future_frames: int = 2
     termination_distance: float = 0.3
+    phase_obs: bool = False  # DeepMimic's one-clip mode: the clip's phase in the observation
     checkpoint_every: int = 100_000
     eval_every: int = 50_000
     eval_episodes: int = 10
@@ -70,7 +71,11 @@ def learning_rate_schedule(config: TrackerConfig):
 def make_env(library: MotionLibrary, config: TrackerConfig, seed: int):
     def thunk():
         env = gym.make(
-            ENV_ID, motions=library, future_frames=config.future_frames, termination_distance=config.termination_distance
+            ENV_ID,
+            motions=library,
+            future_frames=config.future_frames,
+            termination_distance=config.termination_distance,
+            phase_obs=config.phase_obs,
         )
         env = Monitor(env, info_keywords=("fell",))
         env.reset(seed=seed)
