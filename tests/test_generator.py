@@ -168,3 +168,27 @@ def test_interp_training_resumes_exactly(imported, tmp_path):
     a, b = InterpModel.load(run_a / "model.pt"), InterpModel.load(run_b / "model.pt")
     for (name, pa), pb in zip(a.net.state_dict().items(), b.net.state_dict().values(), strict=True):
         torch.testing.assert_close(pa, pb, rtol=0, atol=0, msg=name)
+
+
+def test_foot_locking_holds_a_sliding_planted_foot(dataset):
+    from hsn_sim.generator.footlock import LEGS, lock_feet
+
+    stand = dataset.motion(0).positions[0]
+    T = 30
+    positions = np.repeat(stand[None], T, axis=0)
+    hip, knee, ankle, toe = LEGS["left"]
+    slide = np.zeros((T, 3))
+    slide[:, 0] = np.linspace(0.0, 0.06, T)  # the left foot slides 6 cm forwards (2 mm per frame)
+    positions[:, [ankle, toe]] += slide[:, None]
+    editable = np.zeros(T, bool)
+    editable[10:25] = True
+    out = lock_feet(positions, editable)
+    np.testing.assert_array_equal(out[~editable], positions[~editable])  # fixed frames untouched
+    held = out[10:20, ankle, :2]
+    np.testing.assert_allclose(held, np.repeat(positions[9:10, ankle, :2], 10, axis=0), atol=1e-6)  # where it was planted
+    sk = canonical()
+    moved = out[10:24]  # the held frames and the ease-out (the test's slid input itself has a stretched shin)
+    bones = np.linalg.norm(moved[:, 1:] - moved[:, sk.parents[1:]], axis=-1)
+    np.testing.assert_allclose(bones, np.broadcast_to(sk.bone_lengths[1:], bones.shape), atol=1e-6)  # float32 source
+    # the right foot, not sliding, stays where it is
+    np.testing.assert_allclose(out[:, list(LEGS["right"])], positions[:, list(LEGS["right"])], atol=1e-9)

@@ -4,7 +4,8 @@
 state, a transition, the first reference window (restyled when a style is asked for), a transition,
 and so on, then a transition into the end state when one is given (without an end state the
 motion ends with S^L). Each transition has N = 40 frames, its first and last being the states it
-joins, so N - 2 new frames go between two pieces.
+joins, so N - 2 new frames go between two pieces; in them, planted feet are held in place
+(:mod:`hsn_sim.generator.footlock`; ``foot_locking=False`` turns it off).
 
 Placement. The plan is a list of ground goals (the user's, or the paper's random sub-goals). A
 segment towards a goal expects a transition first, which covers about the current root speed
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from hsn_sim.generator.footlock import lock_feet
 from hsn_sim.generator.interp import InterpModel
 from hsn_sim.generator.search import MemoryBank, Placement, check_goals, random_goals
 from hsn_sim.generator.style import StyleModel
@@ -25,8 +27,9 @@ from hsn_sim.motion import FPS, Motion, facing_directions
 
 
 class HierarchicalGenerator:
-    def __init__(self, bank: MemoryBank, interp: InterpModel, style_model: StyleModel | None = None):
+    def __init__(self, bank: MemoryBank, interp: InterpModel, style_model: StyleModel | None = None, foot_locking: bool = True):
         self.bank = bank
+        self.foot_locking = foot_locking
         self.interp = interp
         self.style_model = style_model
 
@@ -135,13 +138,17 @@ class HierarchicalGenerator:
             if style_source is not None:
                 window = self.style_model.transfer(window, style_source, seed=int(rng.integers(2**31)))
             pieces.append(window.transformed(p.yaw, p.translation).positions)
-        frames = [before[-1:]]
+        frames, editable = [before[-1:]], [np.zeros(1, bool)]
         previous = before
-        for piece in pieces:
-            frames += [self.interp.transition(previous, piece), piece]
+        for piece in pieces + ([after] if after is not None else []):
+            inner = self.interp.transition(previous, piece)
+            shown = piece if piece is not after else after[:1]
+            frames += [inner, shown]
+            editable += [np.ones(len(inner), bool), np.zeros(len(shown), bool)]
             previous = piece
-        if after is not None:
-            frames += [self.interp.transition(previous, after), after[:1]]
+        positions = np.concatenate(frames)
+        if self.foot_locking:
+            positions = lock_feet(positions, np.concatenate(editable))
         provenance = {
             "source": "hsn_sim.generate",
             "generated": "hierarchical",
@@ -151,5 +158,6 @@ class HierarchicalGenerator:
             "goals": np.asarray(goals).tolist(),
             "style": style if isinstance(style, str) or style is None else str(style.provenance.get("source", "motion")),
             "transition_frames": self.interp.frames,
+            "foot_locking": self.foot_locking,
         }
-        return Motion(np.concatenate(frames), FPS, provenance)
+        return Motion(positions, FPS, provenance)
