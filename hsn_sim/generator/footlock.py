@@ -54,7 +54,7 @@ def lock_feet(positions: np.ndarray, editable: np.ndarray) -> np.ndarray:
     out = positions.copy()
     lengths = _SK.bone_lengths
     soles = sole_points(positions)  # (T, 4, 3): left heel, left ball, right heel, right ball
-    for k, (side, (hip, knee, ankle, toe)) in enumerate(LEGS.items()):
+    for k, (hip, knee, ankle, toe) in enumerate(LEGS.values()):  # left, then right: the order of sole_points
         planted = soles[:, 2 * k : 2 * k + 2, 2].min(axis=1) < CONTACT_HEIGHT
         target = positions[:, ankle].copy()
         weight = np.zeros(len(positions))  # 1: held, 0: free
