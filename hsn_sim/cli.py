@@ -467,7 +467,7 @@ def cmd_eval_tracker(args) -> int:
     library = MotionLibrary.load(_library_path(args.motions, "held_out", Path(args.log_folder), cache))
     if args.max_clips:
         library = MotionLibrary(library.clips[: args.max_clips])
-    report = evaluate_tracker(policy, library, videos=args.videos)
+    report = evaluate_tracker(policy, library, max_seconds=args.max_seconds, videos=args.videos)
     text = json.dumps({k: v for k, v in report.items() if k != "per_clip"}, indent=1)
     print(text)
     if args.json:
@@ -642,6 +642,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-clips", type=int)
     p.add_argument("--json", help="write the full report (per clip) to this file")
     p.add_argument("--videos", help="folder for videos of the best and the worst episode")
+    p.add_argument("--max-seconds", type=float, default=10.0, help="episode length limit (0: each reference to its end)")
     p.add_argument("--log-folder", default="runs")
     p.add_argument("--cache")
     p.set_defaults(func=cmd_eval_tracker)

@@ -85,9 +85,16 @@ def evaluate_tracker(
 ) -> dict:
     from tqdm import tqdm
 
-    env = TrackingEnv(library, future_frames=policy.future_frames, termination_distance=SUCCESS_ERROR, failure_weighted=False)
+    env = TrackingEnv(
+        library,
+        future_frames=policy.future_frames,
+        termination_distance=SUCCESS_ERROR,
+        failure_weighted=False,
+        phase_obs=bool(policy.meta.get("phase_obs", False)),
+    )
+    max_steps = int(max_seconds * CONTROL_HZ) if max_seconds else max(len(c) for c in library.clips)
     episodes = [
-        run_episode(env, policy, k, int(max_seconds * CONTROL_HZ))
+        run_episode(env, policy, k, max_steps)
         for k in tqdm(range(len(library)), desc="tracking", disable=not progress)
     ]
     sims = [
