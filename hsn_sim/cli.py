@@ -412,7 +412,7 @@ def cmd_demo(args) -> int:
 
     torch.set_num_threads(1)
     cache = Path(args.cache) if args.cache else cache_dir()
-    generator = HierarchicalGenerator(demo_bank(cache), default_interp_model(), default_style_model())
+    generator = HierarchicalGenerator(demo_bank(cache), default_interp_model(), default_style_model() if args.style else None)
     policy = ZeroPolicy() if args.policy == "zero" else TrackerPolicy.load(args.policy or policies_dir() / "tracker")
     style = args.style
     if style and style != "random" and (Path(style).exists() or "@" in style):

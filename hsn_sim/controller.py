@@ -46,6 +46,7 @@ class ControllerConfig:
     reset_on_fall: bool = False
     keep_after_replan: int = 3  # frames after the playhead kept when goals change
     hold_frames: int = 45  # frames of the final pose appended once the last goal is planned
+    refine_ik: bool = False  # mink refinement of limit-clipped frames: 1.7 vs 2.7 mm mean residual, but ~5x slower
 
 
 @dataclass
@@ -128,7 +129,7 @@ class Controller:
 
     # --- the reference buffer ---
     def _make_clip(self, positions: np.ndarray) -> Clip:
-        ref = ReferenceTrajectory.from_motion(Motion(positions, CONTROL_HZ), self.retargeter)
+        ref = ReferenceTrajectory.from_motion(Motion(positions, CONTROL_HZ), self.retargeter, refine=self.config.refine_ik)
         return make_clip(ref, "controller", self.humanoid)
 
     def _append(self, new_positions: np.ndarray) -> None:

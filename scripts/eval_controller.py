@@ -22,7 +22,6 @@ from hsn_sim.cli import demo_bank
 from hsn_sim.controller import Controller, ControllerConfig, ZeroPolicy
 from hsn_sim.generator.hierarchical import HierarchicalGenerator
 from hsn_sim.generator.interp import default_interp_model
-from hsn_sim.generator.style import default_style_model
 from hsn_sim.motion import facing_directions
 from hsn_sim.paths import cache_dir, policies_dir
 from hsn_sim.rl.policy import TrackerPolicy
@@ -47,7 +46,7 @@ def main() -> None:
     parser.add_argument("--json")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    generator = HierarchicalGenerator(demo_bank(Path(args.cache)), default_interp_model(), default_style_model())
+    generator = HierarchicalGenerator(demo_bank(Path(args.cache)), default_interp_model())
     policy = ZeroPolicy() if args.policy == "zero" else TrackerPolicy.load(args.policy or policies_dir() / "tracker")
     rows = []
     for seed in [0] if args.benchmark else range(args.scenarios):
