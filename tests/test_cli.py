@@ -33,3 +33,33 @@ def test_errors_are_one_clear_line(tmp_path, capsys):
 def test_console_script_is_installed():
     out = subprocess.run([sys.executable, "-m", "hsn_sim.cli", "--version"], capture_output=True, text=True, check=True).stdout
     assert out.startswith("hsn_sim ")
+
+
+def test_generate_style_and_demo_commands(imported, tmp_path, capsys):
+    """The generation commands on real data with the shipped models; the demo headless with PD control."""
+    import json
+
+    import numpy as np
+
+    from hsn_sim.motion import Motion
+
+    cache = str(imported[0])
+    out = tmp_path / "gen.npz"
+    assert main(["generate", "--goal", "3,0", "--goal=-1,2", "--seed", "4", "-o", str(out), "--cache", cache]) == 0
+    a = Motion.load(out)
+    assert main(["generate", "--goal", "3,0", "--goal=-1,2", "--seed", "4", "-o", str(tmp_path / "b.npz"), "--cache", cache]) == 0
+    np.testing.assert_array_equal(a.positions, Motion.load(tmp_path / "b.npz").positions)  # same seed, same motion
+    assert np.linalg.norm(a.positions[-1, 0, :2] - [-1.0, 2.0]) < 0.5
+    assert main(["generate", "--segments", "0", "-o", str(out), "--cache", cache]) == 2
+    assert "segments of at least 1" in capsys.readouterr().err
+    window = "mocap/bandai-namco-2.tar.xz/bandai-namco-2/data/dataset-2_walk_elderly_001.bvh@0:120"
+    styled = tmp_path / "styled.npz"
+    assert main(["style", "--content", str(out), "--style", window, "-o", str(styled), "--cache", cache]) == 0
+    assert len(Motion.load(styled)) == len(a)
+    summary = tmp_path / "summary.json"
+    args = ["demo", "--headless", "--policy", "zero", "--duration", "3", "--json", str(summary), "--cache", cache]
+    assert main(args) == 2  # the built-in scenario cannot be walked in 3 s
+    assert "out of reach within 3 s" in capsys.readouterr().err
+    assert main([*args, "--goal", "1.5,0"]) == 0
+    report = json.loads(summary.read_text())
+    assert report["simulated_seconds"] <= 3.0 and report["underruns"] == 0 and len(report["goals"]) == 1

@@ -93,10 +93,7 @@ def evaluate_tracker(
         phase_obs=bool(policy.meta.get("phase_obs", False)),
     )
     max_steps = int(max_seconds * CONTROL_HZ) if max_seconds else max(len(c) for c in library.clips)
-    episodes = [
-        run_episode(env, policy, k, max_steps)
-        for k in tqdm(range(len(library)), desc="tracking", disable=not progress)
-    ]
+    episodes = [run_episode(env, policy, k, max_steps) for k in tqdm(range(len(library)), desc="tracking", disable=not progress)]
     sims = [
         ReferenceTrajectory.from_qpos(e.qpos, CONTROL_HZ, np.zeros((len(e.qpos), 4), bool), np.zeros((len(e.qpos), 21)))
         for e in episodes
