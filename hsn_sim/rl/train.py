@@ -176,6 +176,14 @@ def train_tracker(config: TrackerConfig, resume: str | None = None, progress_bar
             ),
         ]
     )
+    if resume and (run / "evaluations.npz").is_file():  # keep the evaluation history and the best score
+        evaluator = callbacks.callbacks[1]
+        with np.load(run / "evaluations.npz") as past:
+            evaluator.evaluations_timesteps = past["timesteps"].tolist()
+            evaluator.evaluations_results = past["results"].tolist()
+            evaluator.evaluations_length = past["ep_lengths"].tolist()
+        if evaluator.evaluations_results:
+            evaluator.best_mean_reward = float(np.max(np.mean(evaluator.evaluations_results, axis=1)))
     start = time.time()
     remaining = config.timesteps - model.num_timesteps
     if remaining > 0:
