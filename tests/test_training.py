@@ -53,6 +53,7 @@ def test_resume_continues_steps_schedule_and_statistics(tiny_run):
     assert steps == 1024
     with open(stats_path, "rb") as f:
         before = pickle.load(f).obs_rms.count
+    evaluated = np.load(run / "evaluations.npz")["timesteps"].tolist()
     config.timesteps = 1536
     train_tracker(config, resume=str(run), progress_bar=False)
     model = PPO.load(run / "Track-v0.zip")
@@ -62,6 +63,9 @@ def test_resume_continues_steps_schedule_and_statistics(tiny_run):
     with open(run / "vecnormalize.pkl", "rb") as f:
         assert pickle.load(f).obs_rms.count > before  # statistics kept accumulating from the checkpoint
     assert len((run / "timing.json").read_text().splitlines()) == 2
+    # the evaluation history goes on from where it was
+    assert np.load(run / "evaluations.npz")["timesteps"].tolist()[: len(evaluated)] == evaluated
+    assert len(np.load(run / "evaluations.npz")["timesteps"]) > len(evaluated)
 
 
 def test_export_load_and_evaluate(tiny_run, tmp_path):
