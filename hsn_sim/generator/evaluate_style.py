@@ -219,7 +219,8 @@ def style_feature_plot(models: dict[str, StyleModel], ds: Dataset, out: str, see
         ax.plot(reader.style_features(model.transfer(content, style))[:, dim], label=f"output, {name}")
     ax.set_xlabel("frame (30 fps)")
     ax.set_ylabel(f"style feature {dim}")
-    ax.set_title(f"content {ds.clips[test_w[a].clip].id}, style {ds.clips[test_w[b].clip].id}", fontsize=8)
+    name = lambda w: f"{ds.clips[w.clip].id.rsplit('/', 1)[-1]} @{w.start}"  # noqa: E731
+    ax.set_title(f"content {name(test_w[a])}, style {name(test_w[b])}", fontsize=8)
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(out, dpi=120)
