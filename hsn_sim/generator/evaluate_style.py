@@ -107,6 +107,20 @@ def _labelled(ds: Dataset, windows: list[Window], key: str) -> tuple[np.ndarray,
     return feats, [getattr(ds.clips[w.clip], key) for w in windows]
 
 
+def diversity(
+    model: StyleModel, ds: Dataset, windows: list[Window], contents: int, samples: int, rng: np.random.Generator
+) -> float:
+    """Mean over ``contents`` random content windows of the std over ``samples`` outputs (random style
+    windows) of root-relative joint coordinates (m), averaged over joints, coordinates and frames."""
+    spreads = []
+    for c in rng.choice(len(windows), min(contents, len(windows)), replace=False):
+        x = ds.window_motion(windows[c])
+        styles = rng.choice(len(windows), samples, replace=False)
+        outs = np.stack([root_relative(model.transfer(x, ds.window_motion(windows[s])).positions) for s in styles])
+        spreads.append(outs.std(axis=0).mean())
+    return float(np.mean(spreads))
+
+
 def feasibility_of(motions: list[Motion]) -> dict:
     rows = [{**foot_skating(m.foot_positions, m.fps), **ground_metrics(m.foot_positions)} for m in motions]
     return {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
@@ -177,17 +191,9 @@ def evaluate_style(
     report["transfer_pairs"] = len(chosen)
     report["transfer_rates"] = transfer
 
-    # diversity: 20 style sources per content window
-    contents = rng.choice(len(held_out), min(diversity_contents, len(held_out)), replace=False)
-    spreads = []
-    for c in contents:
-        x = ds.window_motion(held_out[c])
-        styles = rng.choice(len(held_out), samples, replace=False)
-        outs = np.stack([root_relative(model.transfer(x, ds.window_motion(held_out[s])).positions) for s in styles])
-        spreads.append(outs.std(axis=0).mean())
-    report["diversity_m"] = float(np.mean(spreads))
+    report["diversity_m"] = diversity(model, ds, held_out, diversity_contents, samples, rng)
     report["diversity_samples"] = samples
-    report["diversity_contents"] = len(contents)
+    report["diversity_contents"] = min(diversity_contents, len(held_out))
 
     report["feasibility_outputs"] = feasibility_of(outputs)
     report["feasibility_real_held_out"] = feasibility_of([ds.window_motion(test_w[a]) for a, _ in chosen])
