@@ -46,6 +46,8 @@ class ControllerConfig:
     reset_on_fall: bool = False
     keep_after_replan: int = 3  # frames after the playhead kept when goals change
     hold_frames: int = 45  # frames of the final pose appended once the last goal is planned
+    recentre_rate: float = 0.1  # share of the pelvis's horizontal drift from the reference taken out per step
+    recentre_dead_zone: float = 0.05  # m of drift left alone
     refine_ik: bool = False  # mink refinement of limit-clipped frames: 1.7 vs 2.7 mm mean residual, but ~5x slower
 
 
@@ -109,10 +111,13 @@ class Controller:
         self.rng = np.random.default_rng(seed)
         self.humanoid = load_humanoid()
         self.retargeter = Retargeter(self.humanoid)
-        if start is None:
+        if start is None:  # the first frames of a random walking window of the bank
             walks = [i for i in range(len(generator.bank)) if (generator.bank.label(i, "content") or "").endswith("_walk")]
             pick = walks[int(self.rng.integers(len(walks)))] if walks else int(self.rng.integers(len(generator.bank)))
-            start = generator.bank.motion(pick).slice(0, 2)
+            start = generator.bank.motion(pick).slice(0, 2)  # at the origin, facing +X
+            first = np.asarray(goals, dtype=float).reshape(-1, 2)[:1]
+            if len(first) and np.all(np.isfinite(first)) and np.linalg.norm(first) > 1e-6:
+                start = start.transformed(float(np.arctan2(first[0, 1], first[0, 0])))  # facing the first goal
         self.positions = start.positions[-2:].copy()  # the kinematic reference (world joint positions)
         self.goals = check_goal_list(self.positions[-1, 0, :2], np.asarray(goals, dtype=float).reshape(-1, 2), duration)
         self.duration = duration
@@ -196,6 +201,20 @@ class Controller:
         pending = [g for g, t in zip(self.goals, self.reached, strict=True) if t is None]
         self.set_goals(np.vstack([*pending, np.asarray(xy, dtype=float)[None]]) if pending else np.asarray(xy, dtype=float)[None])
 
+    def _recentre(self, qpos: np.ndarray) -> None:
+        """Carry the reference ahead of the playhead towards the character's horizontal position, so that a
+        drifting character is not pulled back by targets it has fallen behind (the goals stay where they are:
+        the next plan starts from the moved reference)."""
+        drift = qpos[:2] - self.clip.qpos[self.frame, :2]
+        size = np.linalg.norm(drift)
+        if size <= self.config.recentre_dead_zone:
+            return
+        shift = self.config.recentre_rate * drift * (1.0 - self.config.recentre_dead_zone / size)
+        ahead = slice(self.frame + 1, None)
+        self.clip.qpos[ahead, :2] += shift
+        self.clip.body_pos[ahead, :, :2] += shift
+        self.positions[ahead, :, :2] += shift
+
     @property
     def done(self) -> bool:
         return all(t is not None for t in self.reached)
@@ -211,6 +230,7 @@ class Controller:
         self.obs, _, terminated, _, info = self.env.step(action)
         self.frame = self.env.frame
         qpos = self.env.data.qpos.copy()
+        self._recentre(qpos)
         self.log.qpos.append(qpos)
         self.log.reference_frame.append(self.frame)
         if "physics_error" in info:

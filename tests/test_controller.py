@@ -20,7 +20,7 @@ def generator(dataset):
 
 def test_headless_scenario_summary_matches_the_recorded_trajectory(generator):
     goals = [[2.5, 0.0], [3.5, 2.0]]
-    c = Controller(generator, ZeroPolicy(), goals=goals, seed=0, duration=8.0)
+    c = Controller(generator, ZeroPolicy(), goals=goals, seed=0, duration=8.0, config=ControllerConfig(recentre_rate=0.0))
     summary = c.run(8.0, stop_when_done=False, stop_on_fall=False)
     qpos = np.array(c.log.qpos)
     assert summary["simulated_seconds"] == pytest.approx(len(qpos) / 30)
@@ -33,7 +33,7 @@ def test_headless_scenario_summary_matches_the_recorded_trajectory(generator):
             first = int(np.argmax(dist < c.config.goal_radius))
             assert report["time_s"] == pytest.approx((first + 1) / 30)
     assert summary["mean_body_error_m"] == pytest.approx(np.mean(c.log.body_error))
-    # the reference itself leads to the goals in order
+    # the reference itself leads to the goals in order (not recentred on the falling character here)
     ref_root = c.positions[:, 0, :2]
     for g in goals:
         assert np.linalg.norm(ref_root - g, axis=1).min() < 0.5

@@ -5,7 +5,9 @@ training clips). Within the frames a caller marks as editable (the transitions' 
 each foot:
 
 1. contact intervals are the frames whose lowest sole point is below ``CONTACT_HEIGHT`` (the
-   threshold of the skating metric, :mod:`hsn_sim.metrics`);
+   threshold of the skating metric, :mod:`hsn_sim.metrics`) and whose ankle moves slower than
+   ``PLANTED_SPEED`` (a foot gliding low through a whole step is swinging: holding it would only
+   move the slide to its release);
 2. during an interval the ankle's ground position is held where the foot was planted (the frame
    before the interval when the foot was already planted there), its height kept;
    the hold is eased out over the last ``BLEND`` editable frames of an interval that reaches a
@@ -20,10 +22,11 @@ from __future__ import annotations
 import numpy as np
 
 from hsn_sim.metrics import CONTACT_HEIGHT
-from hsn_sim.motion import sole_points
+from hsn_sim.motion import FPS, facing_directions, sole_points
 from hsn_sim.skeleton import canonical
 
 BLEND = 5  # frames
+PLANTED_SPEED = 1.0  # m/s: a low foot moving faster than this is swinging, not slipping
 
 _SK = canonical()
 LEGS = {side: tuple(_SK.index(f"{side}_{j}") for j in ("hip", "knee", "ankle", "toe")) for side in ("left", "right")}
@@ -35,15 +38,19 @@ def _intervals(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True))
 
 
-def _two_bone(hip: np.ndarray, knee: np.ndarray, target: np.ndarray, l1: float, l2: float) -> tuple[np.ndarray, np.ndarray]:
+def _two_bone(
+    hip: np.ndarray, knee: np.ndarray, target: np.ndarray, l1: float, l2: float, forward: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Knee and ankle positions that put the ankle as near ``target`` as the leg reaches, the knee bending
-    towards where it was."""
+    towards where it was (or forwards, when the leg was nearly straight and that is ill-defined)."""
     axis = target - hip
     d = float(np.clip(np.linalg.norm(axis), 1e-6, l1 + l2 - 1e-6))
     axis = axis / max(np.linalg.norm(axis), 1e-9)
     a = (l1**2 - l2**2 + d**2) / (2 * d)
     h = np.sqrt(max(l1**2 - a**2, 0.0))
     pole = (knee - hip) - np.dot(knee - hip, axis) * axis
+    if np.linalg.norm(pole) < 0.03:  # m: a straight leg does not say where its knee points
+        pole = forward - np.dot(forward, axis) * axis
     pole = pole / max(np.linalg.norm(pole), 1e-9)
     new_knee = hip + a * axis + h * pole
     return new_knee, hip + d * axis
@@ -54,8 +61,11 @@ def lock_feet(positions: np.ndarray, editable: np.ndarray) -> np.ndarray:
     out = positions.copy()
     lengths = _SK.bone_lengths
     soles = sole_points(positions)  # (T, 4, 3): left heel, left ball, right heel, right ball
+    forward = np.concatenate([facing_directions(positions), np.zeros((len(positions), 1))], axis=1)
     for k, (hip, knee, ankle, toe) in enumerate(LEGS.values()):  # left, then right: the order of sole_points
-        planted = soles[:, 2 * k : 2 * k + 2, 2].min(axis=1) < CONTACT_HEIGHT
+        speed = np.zeros(len(positions))
+        speed[1:] = np.linalg.norm(np.diff(positions[:, ankle, :2], axis=0), axis=1) * FPS
+        planted = (soles[:, 2 * k : 2 * k + 2, 2].min(axis=1) < CONTACT_HEIGHT) & (speed < PLANTED_SPEED)
         target = positions[:, ankle].copy()
         weight = np.zeros(len(positions))  # 1: held, 0: free
         reach = lengths[knee] + lengths[ankle] + 0.06  # m: a held foot may lift by up to 6 cm
@@ -81,7 +91,7 @@ def lock_feet(positions: np.ndarray, editable: np.ndarray) -> np.ndarray:
                     weight[t] = w
         for t in np.flatnonzero(weight > 0):
             goal = weight[t] * target[t] + (1 - weight[t]) * positions[t, ankle]
-            new_knee, new_ankle = _two_bone(out[t, hip], positions[t, knee], goal, lengths[knee], lengths[ankle])
+            new_knee, new_ankle = _two_bone(out[t, hip], positions[t, knee], goal, lengths[knee], lengths[ankle], forward[t])
             foot = positions[t, toe] - positions[t, ankle]
             out[t, knee], out[t, ankle], out[t, toe] = new_knee, new_ankle, new_ankle + foot
     return out
