@@ -46,17 +46,22 @@ class HierarchicalGenerator:
         return cls(bank, default_interp_model(), default_style_model())
 
     # --- the plan ---
+    @staticmethod
+    def _state(state, name: str) -> np.ndarray:
+        """(T, 21, 3) frames of a Motion or a (21, 3) pose, checked."""
+        positions = state.positions if isinstance(state, Motion) else np.asarray(state, dtype=float)
+        if positions.ndim == 2:
+            positions = positions[None]
+        if positions.ndim != 3 or positions.shape[1:] != (21, 3) or len(positions) == 0:
+            raise ValueError(f"{name} must be a Motion or a (21, 3) pose, got shape {positions.shape}")
+        if not np.isfinite(positions).all():
+            raise ValueError(f"{name} state has NaN or inf")
+        return positions
+
     def _start(self, start, rng: np.random.Generator) -> np.ndarray:
         if start is None:
             return self.bank.motion(int(rng.integers(len(self.bank)))).positions[:1]
-        positions = start.positions if isinstance(start, Motion) else np.asarray(start, dtype=float)
-        if positions.ndim == 2:
-            positions = positions[None]
-        if positions.shape[1:] != (21, 3):
-            raise ValueError(f"start must be a Motion or a (21, 3) pose, got shape {positions.shape}")
-        if not np.isfinite(positions).all():
-            raise ValueError("start state has NaN or inf")
-        return positions[-2:]
+        return self._state(start, "start")[-2:]
 
     def _expand(self, here: np.ndarray, goals: np.ndarray) -> list[np.ndarray]:
         """Goals with intermediate ones wherever a leg is longer than the bank's longest window allows."""
@@ -115,11 +120,7 @@ class HierarchicalGenerator:
         ``style``: None (the references as found), "random", a style label of the bank, or a Motion."""
         rng = np.random.default_rng(seed)
         before = self._start(start, rng)
-        after = None
-        if end is not None:
-            after = (end.positions if isinstance(end, Motion) else np.asarray(end, dtype=float).reshape(-1, 21, 3))[:2]
-            if not np.isfinite(after).all():
-                raise ValueError("end state has NaN or inf")
+        after = None if end is None else self._state(end, "end")[:2]
         user_goals = goals is not None
         if user_goals:
             goals = check_goals(goals)
@@ -128,8 +129,8 @@ class HierarchicalGenerator:
                 raise ValueError(f"give goals or a number of segments of at least 1 (got segments={segments})")
             fx, fy = facing_directions(before[-1:])[0]
             goals = random_goals(before[-1, 0, :2], float(np.arctan2(fy, fx)), segments, self.bank, rng)
-        if after is not None:
-            goals = np.concatenate([goals[:-1], after[:1, 0, :2]]) if segments is not None else goals
+        if after is not None and not user_goals:  # the last random sub-goal is where the end state stands
+            goals = np.concatenate([goals[:-1], after[:1, 0, :2]])
         placements = self.plan(before, goals, rng, expand=user_goals)  # random sub-goals are within reach
         style_source = self._style_source(style, rng)
         pieces = []
