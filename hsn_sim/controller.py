@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hsn_sim.envs.library import Clip, MotionLibrary, make_clip
+from hsn_sim.envs.library import CLIP_FIELDS, Clip, MotionLibrary, make_clip
 from hsn_sim.envs.track import CONTROL_HZ, TrackingEnv
 from hsn_sim.generator.hierarchical import HierarchicalGenerator
 from hsn_sim.motion import Motion
@@ -128,9 +128,9 @@ class Controller:
         self.clip = self._make_clip(self.positions)
         library = MotionLibrary([self.clip])
         self.env = TrackingEnv(library, future_frames=policy.future_frames, termination_distance=np.inf, failure_weighted=False)
+        self.frame = 0
         self._ensure_buffer()
         self.obs, _ = self.env.reset(seed=seed, options={"clip": 0, "frame": 0})
-        self.frame = 0
 
     # --- the reference buffer ---
     def _make_clip(self, positions: np.ndarray) -> Clip:
@@ -144,16 +144,12 @@ class Controller:
         old = self.clip
         clip = Clip(
             name=old.name,
-            **{
-                f: np.concatenate([getattr(old, f), getattr(ext, f)[context:]])
-                for f in ("qpos", "qvel", "body_pos", "body_rot", "body_vel", "com_vel")
-            },
+            **{f: np.concatenate([getattr(old, f), getattr(ext, f)[context:]]) for f in CLIP_FIELDS},
             fps=old.fps,
         )
         self.positions = np.concatenate([self.positions, new_positions])
         self.clip = clip
-        if hasattr(self, "env"):
-            self.env.library.clips[0] = clip
+        self.env.library.clips[0] = clip
 
     def _truncate(self, keep_until: int) -> None:
         keep_until = max(keep_until, 2)
@@ -161,14 +157,13 @@ class Controller:
         c = self.clip
         self.clip = Clip(
             name=c.name,
-            **{f: getattr(c, f)[:keep_until] for f in ("qpos", "qvel", "body_pos", "body_rot", "body_vel", "com_vel")},
+            **{f: getattr(c, f)[:keep_until] for f in CLIP_FIELDS},
             fps=c.fps,
         )
         self.env.library.clips[0] = self.clip
 
     def _ensure_buffer(self) -> None:
-        frame = getattr(self, "frame", 0)
-        need = frame + self.policy.future_frames + int(self.config.lookahead * CONTROL_HZ)
+        need = self.frame + self.policy.future_frames + int(self.config.lookahead * CONTROL_HZ)
         while len(self.positions) < need and self.planned_goals < len(self.goals):
             began = time.perf_counter()
             goal = self.goals[self.planned_goals]

@@ -16,6 +16,7 @@ from hsn_sim.sim.model import Humanoid, load_humanoid
 from hsn_sim.sim.reference import ReferenceTrajectory
 
 LIBRARY_VERSION = 1
+CLIP_FIELDS = ("qpos", "qvel", "body_pos", "body_rot", "body_vel", "com_vel")  # the per-frame arrays of a Clip
 
 
 @dataclass
@@ -151,7 +152,7 @@ class MotionLibrary:
         }
         arrays["model_sha256"] = np.array(load_humanoid().xml_sha256)
         for k, c in enumerate(self.clips):
-            for field in ("qpos", "qvel", "body_pos", "body_rot", "body_vel", "com_vel"):
+            for field in CLIP_FIELDS:
                 arrays[f"{k}/{field}"] = getattr(c, field).astype(np.float32)
             arrays[f"{k}/fps"] = np.float64(c.fps)
         np.savez(path, **arrays)
@@ -169,10 +170,7 @@ class MotionLibrary:
             clips = [
                 Clip(
                     name=n,
-                    **{
-                        field: f[f"{k}/{field}"].astype(np.float64)
-                        for field in ("qpos", "qvel", "body_pos", "body_rot", "body_vel", "com_vel")
-                    },
+                    **{field: f[f"{k}/{field}"].astype(np.float64) for field in CLIP_FIELDS},
                     fps=float(f[f"{k}/fps"]),
                 )
                 for k, n in enumerate(names)
