@@ -236,7 +236,10 @@ def cmd_train_interp(args) -> int:
         device=args.device,
         log_folder=args.log_folder,
     )
-    run = train_interp(config, resume=args.resume)
+    from hsn_sim.generator.interp import InterpConfig
+
+    net = InterpConfig(frames=args.frames, parameterisation=args.parameterisation)
+    run = train_interp(config, resume=args.resume, net_config=net)
     print(f"run folder: {run}; model: {run / 'model.pt'}")
     return 0
 
@@ -385,6 +388,9 @@ def cmd_eval_interp(args) -> int:
 DEFAULT_GOALS = [(3.0, 0.0), (5.0, 3.0), (2.0, 5.0)]
 
 
+CONTROLLER_INTERP = "interp10"  # short transitions: a tracker stalls in the 40-frame ones (they glide instead of stepping)
+
+
 def demo_bank(cache: Path):
     """Walking windows of the imported data's training split, or, with nothing imported, the packaged clips."""
     from hsn_sim.data.dataset import WALKS, Dataset, list_imports
@@ -412,7 +418,9 @@ def cmd_demo(args) -> int:
 
     torch.set_num_threads(1)
     cache = Path(args.cache) if args.cache else cache_dir()
-    generator = HierarchicalGenerator(demo_bank(cache), default_interp_model(), default_style_model() if args.style else None)
+    generator = HierarchicalGenerator(
+        demo_bank(cache), default_interp_model(CONTROLLER_INTERP), default_style_model() if args.style else None
+    )
     policy = ZeroPolicy() if args.policy == "zero" else TrackerPolicy.load(args.policy or policies_dir() / "tracker")
     style = args.style
     if style and style != "random" and (Path(style).exists() or "@" in style):
@@ -584,6 +592,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data", help=f"dataset cache (default: ${CACHE_ENV} or the user cache folder)")
     p.add_argument("--epochs", type=int, default=12)
     p.add_argument("--parameterisation", default="bones", choices=["bones", "positions"], help="positions: the ablation")
+    p.add_argument("--frames", type=int, default=40, help="transition length N (frames, both end states included)")
     p.add_argument("--no-adversarial", action="store_true", help="ablation: train with L_pos only")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="cpu", choices=["cpu", "cuda"])

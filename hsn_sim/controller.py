@@ -129,6 +129,7 @@ class Controller:
         library = MotionLibrary([self.clip])
         self.env = TrackingEnv(library, future_frames=policy.future_frames, termination_distance=np.inf, failure_weighted=False)
         self.frame = 0
+        _ = generator.bank.entry_features  # built once, before planning is timed
         self._ensure_buffer()
         self.obs, _ = self.env.reset(seed=seed, options={"clip": 0, "frame": 0})
 

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from hsn_sim.cli import demo_bank
+from hsn_sim.cli import CONTROLLER_INTERP, demo_bank
 from hsn_sim.controller import Controller, ControllerConfig, ZeroPolicy
 from hsn_sim.generator.hierarchical import HierarchicalGenerator
 from hsn_sim.generator.interp import default_interp_model
@@ -46,7 +46,7 @@ def main() -> None:
     parser.add_argument("--json")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    generator = HierarchicalGenerator(demo_bank(Path(args.cache)), default_interp_model())
+    generator = HierarchicalGenerator(demo_bank(Path(args.cache)), default_interp_model(CONTROLLER_INTERP))
     policy = ZeroPolicy() if args.policy == "zero" else TrackerPolicy.load(args.policy or policies_dir() / "tracker")
     rows = []
     for seed in [0] if args.benchmark else range(args.scenarios):

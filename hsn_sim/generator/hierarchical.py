@@ -12,7 +12,12 @@ segment towards a goal expects a transition first, which covers about the curren
 times (N - 1) / fps; the window is then searched for the remaining distance, started at the end
 of that expected transition and rotated so that its own root displacement points at the goal.
 Goals farther than the bank's longest window are reached through evenly spaced intermediate
-goals.
+goals. Random sub-goals follow the paper: a window of the right distance, rotated to the segment's
+direction. User goals (goal mode, what the controller uses) also ask for a window that bends
+towards the goal (``MemoryBank.query_turn``) and start it facing within 30 degrees of where the
+motion before it ends facing: transitions that turn a lot are where the interpolator is weakest
+(its feet sink through the floor, see the model card) and where a tracker falls. A window that
+misses its goal by more than 0.3 m is followed by one that turns to the goal in full.
 """
 
 from __future__ import annotations
@@ -21,9 +26,13 @@ import numpy as np
 
 from hsn_sim.generator.footlock import lock_feet
 from hsn_sim.generator.interp import InterpModel
-from hsn_sim.generator.search import MemoryBank, Placement, check_goals, random_goals
+from hsn_sim.generator.search import MemoryBank, Placement, check_goals, entry_feature, random_goals
 from hsn_sim.generator.style import StyleModel
 from hsn_sim.motion import FPS, Motion, facing_directions
+
+MAX_TRANSITION_TURN = np.radians(30.0)  # goal mode: the most a transition turns the character
+MAX_SEGMENTS_PER_GOAL = 3  # goal mode: windows placed until one ends within GOAL_TOLERANCE of the goal
+GOAL_TOLERANCE = 0.3  # m
 
 
 class HierarchicalGenerator:
@@ -72,24 +81,40 @@ class HierarchicalGenerator:
             here = g
         return out
 
-    def plan(self, before: np.ndarray, goals: np.ndarray, rng: np.random.Generator, expand: bool = True) -> list[Placement]:
+    def plan(self, before: np.ndarray, goals: np.ndarray, rng: np.random.Generator, goal_mode: bool = True) -> list[Placement]:
         n, fps = self.interp.frames, FPS
         here = before[-1, 0, :2].copy()
+        last, previous = before[-1], before[-2:]
         speed = np.linalg.norm(before[-1, 0, :2] - before[-2, 0, :2]) * fps if len(before) > 1 else 0.0
         placements = []
-        for goal in self._expand(here, goals) if expand else goals:
-            to_goal = goal - here
-            heading = float(np.arctan2(to_goal[1], to_goal[0])) if np.linalg.norm(to_goal) > 1e-6 else 0.0
-            gap = min(speed * (n - 1) / fps, 0.5 * np.linalg.norm(to_goal))
-            window_start = here + gap * np.array([np.cos(heading), np.sin(heading)])
-            index = self.bank.query(float(np.linalg.norm(goal - window_start)), rng)
-            remaining = goal - window_start
-            heading = float(np.arctan2(remaining[1], remaining[0])) if np.linalg.norm(remaining) > 1e-6 else heading
-            p = self.bank.place(index, window_start, heading, float(np.linalg.norm(remaining)))
-            placements.append(p)
-            placed = self.bank.placed(p).positions
-            here = placed[-1, 0, :2].copy()
-            speed = np.linalg.norm(placed[-1, 0, :2] - placed[-2, 0, :2]) * fps
+        for goal in self._expand(here, goals) if goal_mode else goals:
+            for attempt in range(MAX_SEGMENTS_PER_GOAL if goal_mode else 1):  # goal mode: until the goal is reached
+                limit = MAX_TRANSITION_TURN if attempt == 0 else np.pi  # a missed goal is turned to in full
+                to_goal = goal - here
+                heading = float(np.arctan2(to_goal[1], to_goal[0])) if np.linalg.norm(to_goal) > 1e-6 else 0.0
+                fx, fy = facing_directions(last[None])[0]
+                facing = float(np.arctan2(fy, fx))
+                across = heading
+                if goal_mode:  # the transition walks on the way the motion faces, turning half its allowance
+                    turn = np.clip(np.angle(np.exp(1j * (heading - facing))), -limit / 2, limit / 2)
+                    across = facing + float(turn)
+                gap = min(speed * (n - 1) / fps, 0.5 * np.linalg.norm(to_goal))
+                window_start = here + gap * np.array([np.cos(across), np.sin(across)])
+                remaining = goal - window_start
+                heading = float(np.arctan2(remaining[1], remaining[0])) if np.linalg.norm(remaining) > 1e-6 else heading
+                distance = float(np.linalg.norm(remaining))
+                if goal_mode:  # a window that bends towards the goal, started facing the way the motion faces
+                    entry = entry_feature(previous) if len(previous) > 1 else None
+                    index = self.bank.query_turn(distance, float(np.angle(np.exp(1j * (heading - facing)))), rng, entry)
+                    p = self.bank.place(index, window_start, heading, distance, facing=facing, max_turn=limit)
+                else:  # the paper's search: distance only, the window rotated to the segment's direction
+                    p = self.bank.place(self.bank.query(distance, rng), window_start, heading, distance)
+                placements.append(p)
+                placed = self.bank.placed(p).positions
+                here, last, previous = placed[-1, 0, :2].copy(), placed[-1], placed[-2:]
+                speed = np.linalg.norm(placed[-1, 0, :2] - placed[-2, 0, :2]) * fps
+                if np.linalg.norm(here - goal) < GOAL_TOLERANCE:
+                    break
         return placements
 
     def _style_source(self, style, rng: np.random.Generator) -> Motion | None:
@@ -131,7 +156,7 @@ class HierarchicalGenerator:
             goals = random_goals(before[-1, 0, :2], float(np.arctan2(fy, fx)), segments, self.bank, rng)
         if after is not None and not user_goals:  # the last random sub-goal is where the end state stands
             goals = np.concatenate([goals[:-1], after[:1, 0, :2]])
-        placements = self.plan(before, goals, rng, expand=user_goals)  # random sub-goals are within reach
+        placements = self.plan(before, goals, rng, goal_mode=user_goals)
         style_source = self._style_source(style, rng)
         pieces = []
         for p in placements:

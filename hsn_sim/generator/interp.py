@@ -243,9 +243,10 @@ class InterpModel:
         return cls(net, blob.get("meta"))
 
 
-def default_interp_model() -> InterpModel:
-    """The pretrained interpolator shipped in ``policies/interp``."""
-    path = policies_dir() / "interp" / "model.pt"
+def default_interp_model(name: str = "interp") -> InterpModel:
+    """A pretrained interpolator shipped in ``policies/``: ``interp`` (the paper's N = 40 frames) or
+    ``interp10`` (N = 10, the controller's: short transitions between motion-matched windows)."""
+    path = policies_dir() / name / "model.pt"
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no pretrained interpolation model; train one with `hsn-sim train interp`")
     return InterpModel.load(path)

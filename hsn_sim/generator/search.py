@@ -47,6 +47,7 @@ class MemoryBank:
         self.windows = windows
         self.name = name
         self.distance, self.alpha = self._displacements()
+        self._entry = None
         self._order = np.argsort(self.distance, kind="stable")
         self._sorted = self.distance[self._order]
         self.d_min, self.d_max = float(self._sorted[0]), float(self._sorted[-1])
@@ -104,9 +105,40 @@ class MemoryBank:
         k = k - 1 if k > 0 and abs(self._sorted[k - 1] - d) < abs(self._sorted[k] - d) else k
         return int(self._order[k])
 
-    def place(self, index: int, start_xy: np.ndarray, heading: float, target: float, min_frames: int = 30) -> Placement:
+    @property
+    def entry_features(self) -> np.ndarray:
+        """(W, 126) how each window begins: :func:`entry_feature` of its first two frames."""
+        if self._entry is None:
+            self._entry = np.stack([entry_feature(self.motion(i).positions[:2]) for i in range(len(self))])
+        return self._entry
+
+    def query_turn(
+        self, d: float, turn: float, rng: np.random.Generator, entry: np.ndarray | None = None, choices: int = 5
+    ) -> int:
+        """Goal mode: one of the ``choices`` windows nearest to covering ``d`` metres in a direction ``turn``
+        radians from their initial facing, and, given ``entry`` (:func:`entry_feature` of the motion before),
+        to beginning the way that motion ends (motion matching). Weights: 0.25 m of distance, 15 degrees of
+        direction and 5 cm of mean joint position or of joint travel in 0.3 s count alike."""
+        miss = np.abs(self.distance - d) / 0.25 + np.abs(np.angle(np.exp(1j * (self.alpha - turn)))) / np.radians(15.0)
+        if entry is not None:
+            miss = miss + np.abs(self.entry_features - entry).mean(axis=1) / 0.05
+        best = np.argpartition(miss, min(choices, len(miss) - 1))[:choices]
+        return int(rng.choice(np.sort(best)))
+
+    def place(
+        self,
+        index: int,
+        start_xy: np.ndarray,
+        heading: float,
+        target: float,
+        min_frames: int = 30,
+        facing: float | None = None,
+        max_turn: float = np.pi,
+    ) -> Placement:
         """Window ``index`` rotated so that its displacement points along ``heading``, starting at ``start_xy``.
-        A window that goes farther than ``target`` (+ sigma) is cut where its root has covered ``target``."""
+        A window that goes farther than ``target`` (+ sigma) is cut where its root has covered ``target``.
+        With ``facing``, the rotation is kept within ``max_turn`` of it, so that the window starts facing
+        no more than ``max_turn`` away from where the motion before it ends facing."""
         motion = self.motion(index)
         root = motion.root_positions[:, :2]
         covered = np.linalg.norm(root - root[0], axis=1)
@@ -116,11 +148,23 @@ class MemoryBank:
             frames = int(np.clip(beyond[0] + 1 if len(beyond) else len(motion), min_frames, len(motion)))
         disp = root[frames - 1] - root[0]
         yaw = float(heading - np.arctan2(disp[1], disp[0])) if np.linalg.norm(disp) > 1e-3 else float(heading)
+        if facing is not None:
+            yaw = facing + float(np.clip(np.angle(np.exp(1j * (yaw - facing))), -max_turn, max_turn))
         first = rotation_z(yaw) @ motion.root_positions[0]
         return Placement(index, yaw, np.array([start_xy[0] - first[0], start_xy[1] - first[1], 0.0]), target, frames)
 
     def style_windows(self, style: str) -> np.ndarray:
         return np.array([i for i, w in enumerate(self.windows) if self.dataset.clips[w.clip].style == style], dtype=int)
+
+
+def entry_feature(frames: np.ndarray, fps: float = 30.0) -> np.ndarray:
+    """(126,) pose and motion at the second of two frames (2, 21, 3), in that frame's canonical frame:
+    root-relative joint positions and the joints' travel over 0.3 s at their current velocity (m)."""
+    fx, fy = facing_directions(frames[-1:])[0]
+    rot = rotation_z(-np.arctan2(fy, fx))
+    pose = (frames[-1] - frames[-1, 0]) @ rot.T
+    travel = (frames[-1] - frames[-2]) @ rot.T * fps * 0.3
+    return np.concatenate([pose.ravel(), travel.ravel()])
 
 
 def random_goals(start_xy: np.ndarray, heading: float, segments: int, bank: MemoryBank, rng: np.random.Generator) -> np.ndarray:
