@@ -16,7 +16,7 @@
   jerk next to the real D_R locomotion clips of Bandai-Namco (walks, runs, turns; standing clips would
   flatter the comparison), and
   diversity (std over 20 seeds with the same start and goals of root-relative joint coordinates in
-  the start's canonical frame, averaged over joints, coordinates and frames).
+  the start's canonical frame, averaged over joints, coordinates and the frames all 20 have).
 """
 
 from __future__ import annotations
@@ -181,7 +181,8 @@ def evaluate_sequences(generator, ds: Dataset, conditions: int = 5, samples: int
         )
         outs = [generator.generate(start=start, goals=goals, style=style, seed=1000 * c + s) for s in range(samples)]
         sequences += outs
-        spreads.append(np.stack([_canonical_root_relative(m) for m in outs]).std(axis=0).mean())
+        common = min(len(m) for m in outs)  # goal mode may take more windows for some seeds: the common start
+        spreads.append(np.stack([_canonical_root_relative(m)[:common] for m in outs]).std(axis=0).mean())
     real = [
         ds.motion(i)
         for i, clip in enumerate(ds.clips)
