@@ -40,6 +40,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from hsn_sim.generator.artifact import load_model, save_model
 from hsn_sim.generator.bones import MIN_OMEGA, NUM_BONES, directions, forward_kinematics, from_params, plane_frame
 from hsn_sim.motion import facing_directions, rotation_z
 from hsn_sim.paths import policies_dir
@@ -215,29 +216,18 @@ class InterpModel:
         return (out - shift) @ rot  # back to the world frame
 
     def save(self, path: str | Path) -> None:
-        torch.save(
-            {
-                "model_version": MODEL_VERSION,
-                "kind": "hsn_sim.interp",
-                "config": asdict(self.net.config),
-                "state_dict": self.net.state_dict(),
-                "meta": self.meta,
-            },
+        save_model(
             path,
+            "hsn_sim.interp",
+            MODEL_VERSION,
+            config=asdict(self.net.config),
+            state_dict=self.net.state_dict(),
+            meta=self.meta,
         )
 
     @classmethod
     def load(cls, path: str | Path) -> InterpModel:
-        try:
-            blob = torch.load(path, map_location="cpu", weights_only=False)
-        except Exception as exc:
-            raise ValueError(f"{path}: not a hsn_sim interpolation model ({type(exc).__name__}: {exc})") from None
-        if not isinstance(blob, dict) or blob.get("kind") != "hsn_sim.interp":
-            raise ValueError(f"{path}: not a hsn_sim interpolation model")
-        if blob.get("model_version") != MODEL_VERSION:
-            raise ValueError(
-                f"{path}: interpolation model version {blob.get('model_version')}, this hsn_sim needs version {MODEL_VERSION}; retrain it"
-            )
+        blob = load_model(path, "hsn_sim.interp", MODEL_VERSION, "interpolation model")
         net = Interpolator(InterpConfig(**blob["config"]))
         net.load_state_dict(blob["state_dict"])
         return cls(net, blob.get("meta"))

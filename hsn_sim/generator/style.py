@@ -41,6 +41,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from hsn_sim.generator.artifact import load_model, save_model
 from hsn_sim.generator.features import N_FEATURES, N_ROUTE, Normalizer, features_to_positions, motion_features, route
 from hsn_sim.motion import Motion
 from hsn_sim.paths import policies_dir
@@ -223,31 +224,20 @@ class StyleModel:
 
     # --- files ---
     def save(self, path: str | Path) -> None:
-        torch.save(
-            {
-                "model_version": MODEL_VERSION,
-                "kind": "hsn_sim.style",
-                "config": asdict(self.net.config),
-                "state_dict": self.net.state_dict(),
-                "normalizer": self.normalizer.to_dict(),
-                "fps": self.fps,
-                "meta": self.meta,
-            },
+        save_model(
             path,
+            "hsn_sim.style",
+            MODEL_VERSION,
+            config=asdict(self.net.config),
+            state_dict=self.net.state_dict(),
+            normalizer=self.normalizer.to_dict(),
+            fps=self.fps,
+            meta=self.meta,
         )
 
     @classmethod
     def load(cls, path: str | Path) -> StyleModel:
-        try:
-            blob = torch.load(path, map_location="cpu", weights_only=False)
-        except Exception as exc:
-            raise ValueError(f"{path}: not a hsn_sim style model ({type(exc).__name__}: {exc})") from None
-        if not isinstance(blob, dict) or blob.get("kind") != "hsn_sim.style":
-            raise ValueError(f"{path}: not a hsn_sim style model")
-        if blob.get("model_version") != MODEL_VERSION:
-            raise ValueError(
-                f"{path}: style model version {blob.get('model_version')}, this hsn_sim needs version {MODEL_VERSION}; retrain it"
-            )
+        blob = load_model(path, "hsn_sim.style", MODEL_VERSION, "style model")
         net = StyleTransferNet(StyleNetConfig(**blob["config"]))
         net.load_state_dict(blob["state_dict"])
         return cls(net, Normalizer.from_dict(blob["normalizer"]), blob["fps"], blob.get("meta"))
