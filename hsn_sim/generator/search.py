@@ -5,12 +5,13 @@ at its first frame) is indexed by d, the distance between its root's ground posi
 and the last frame, and by the direction alpha of that displacement. A segment that must cover a
 distance d_l along a heading theta takes a window with d_l - sigma < d < d_l (sigma = 0.05 m),
 chosen at random among them, rotated by theta - alpha and moved to the segment's start. The
-distances are sorted once, so a query is a binary search: a plan of ten segments takes well under a
-millisecond on a bank of 20,000 windows (``scripts/bench_generate.py``).
+distances are sorted once, so a query is a binary search; a plan of ten segments, windows read and
+placed, takes a few milliseconds on a bank of 20,000 windows (``scripts/bench_generate.py``).
 
 Plans: ``random_goals`` draws the paper's L - 1 sub-goals (distances d_l ~ U(d_min, d_max),
 directions ~ U(-pi/2, pi/2) relative to the previous heading); in goal mode the user's ground
-points are the sub-goals, and a goal farther than d_max is reached by several segments.
+points are the sub-goals, a goal farther than d_max is reached by several segments, and
+``query_turn`` also weighs how a window bends and how it begins (motion matching).
 """
 
 from __future__ import annotations
