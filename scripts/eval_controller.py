@@ -60,7 +60,8 @@ def main() -> None:
         else:
             path = np.linalg.norm(np.diff(np.vstack([start[0, :2], goals]), axis=0), axis=1).sum()
             limit = 2.0 * path / 1.0 + 5.0
-        c = Controller(generator, policy, goals=goals, seed=seed, duration=limit, config=ControllerConfig())
+        config = ControllerConfig(reset_on_fall=args.benchmark)  # the benchmark runs its whole 60 s
+        c = Controller(generator, policy, goals=goals, seed=seed, duration=limit, config=config)
         s = c.run(limit, stop_when_done=not args.benchmark)
         s.pop("physics_errors")
         s["seed"], s["time_limit_s"] = seed, limit
