@@ -45,10 +45,11 @@ def _quat_to_mat(quat: np.ndarray) -> np.ndarray:
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise cross product of (n, 3) arrays (np.cross is several times slower on small arrays)."""
-    return np.stack(
-        [a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2], a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]],
-        axis=1,
-    )
+    out = np.empty_like(b)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
 
 
 def body_velocities(
@@ -62,7 +63,7 @@ def body_velocities(
     linear = v + _cross(w, data.xpos[body_ids] - centre)
     at_com = v + _cross(w, data.xipos[body_ids] - centre)
     mass = model.body_mass[body_ids]
-    return linear, w.copy(), (mass[:, None] * at_com).sum(axis=0) / mass.sum()
+    return linear, w.copy(), (mass @ at_com) / mass.sum()
 
 
 def make_clip(ref: ReferenceTrajectory, name: str, humanoid: Humanoid | None = None) -> Clip:

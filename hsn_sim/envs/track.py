@@ -71,6 +71,12 @@ class RewardConfig:
     names: tuple[str, ...] = ("pose", "velocity", "end_effector", "root", "com")
 
 
+def _squared(x: np.ndarray) -> float:
+    """Sum of squares (a dot product: np.sum's overhead dominates on arrays this small)."""
+    flat = x.ravel()
+    return float(flat @ flat)
+
+
 def _heading(rot: np.ndarray) -> np.ndarray:
     """3x3 rotation about z by the yaw of a body whose forward axis is the first column of ``rot``."""
     fx, fy = rot[0, 0], rot[1, 0]
@@ -233,18 +239,18 @@ class TrackingEnv(gym.Env):
     def _reward_terms(self, clip) -> np.ndarray:
         t = self.frame
         d = self.data
-        pose = np.sum((clip.qpos[t, self.hinge_qpos] - d.qpos[self.hinge_qpos]) ** 2)
-        vel = np.sum((clip.qvel[t, self.hinge_dof] - d.qvel[self.hinge_dof]) ** 2)
-        ee = np.sum((clip.body_pos[t, self.end_effectors] - self.body_pos[self.end_effectors]) ** 2)
+        pose = _squared(clip.qpos[t, self.hinge_qpos] - d.qpos[self.hinge_qpos])
+        vel = _squared(clip.qvel[t, self.hinge_dof] - d.qvel[self.hinge_dof])
+        ee = _squared(clip.body_pos[t, self.end_effectors] - self.body_pos[self.end_effectors])
         rel = clip.body_rot[t, 0] @ self.body_rot[0].T
         angle = np.arccos(np.clip((np.trace(rel) - 1.0) / 2.0, -1.0, 1.0))
         root = (
-            np.sum((clip.body_pos[t, 0] - self.body_pos[0]) ** 2)
+            _squared(clip.body_pos[t, 0] - self.body_pos[0])
             + 0.1 * angle**2
-            + 0.01 * np.sum((clip.qvel[t, 0:3] - d.qvel[0:3]) ** 2)
-            + 0.001 * np.sum((clip.qvel[t, 3:6] - d.qvel[3:6]) ** 2)
+            + 0.01 * _squared(clip.qvel[t, 0:3] - d.qvel[0:3])
+            + 0.001 * _squared(clip.qvel[t, 3:6] - d.qvel[3:6])
         )
-        com = np.sum((clip.com_vel[t] - self.com_vel) ** 2)
+        com = _squared(clip.com_vel[t] - self.com_vel)
         errors = np.array([pose, vel, ee, root, com])
         return np.exp(-np.asarray(self.reward_config.scales) * errors)
 
