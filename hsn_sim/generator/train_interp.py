@@ -10,9 +10,8 @@ as for the style model: ``config.json``, ``tensorboard/``, ``last.pt`` (exact re
 
 from __future__ import annotations
 
-import json
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +27,7 @@ from hsn_sim.generator.interp import (
     canonical_transform,
     position_loss,
 )
-from hsn_sim.generator.train_style import next_run
+from hsn_sim.generator.train_style import open_run
 from hsn_sim.motion import facing_directions, rotation_z
 
 
@@ -108,16 +107,8 @@ def train_interp(
 
     torch.set_num_threads(1)
     torch.use_deterministic_algorithms(True)
-    if resume:
-        run = Path(resume)
-        saved = json.loads((run / "config.json").read_text())
-        net_config = InterpConfig(**saved.pop("net"))
-        config = InterpTrainConfig(**{**saved, "epochs": config.epochs})
-    else:
-        run = next_run(Path(config.log_folder) / "interp")
-        run.mkdir(parents=True)
-        net_config = net_config or InterpConfig(parameterisation=config.parameterisation)
-        (run / "config.json").write_text(json.dumps({**asdict(config), "net": asdict(net_config)}, indent=1))
+    net_config = net_config or InterpConfig(parameterisation=config.parameterisation)
+    run, config, net_config = open_run(config, resume, "interp", net_config, InterpConfig)
     torch.manual_seed(config.seed)
     ds = Dataset.load(config.cache)
     clips_np, ids, facing_np = transition_clips(ds, "train", net_config.frames, config.stride, config.max_clips, config.seed)

@@ -69,6 +69,21 @@ def next_run(root: Path) -> Path:
     return root / f"run_{max(ids, default=0) + 1}"
 
 
+def open_run(config, resume: str | None, kind: str, net_config, net_config_type: type):
+    """(run folder, training config, network config) of a new ``<log_folder>/<kind>/run_<N>`` whose
+    config.json is written here, or of a resumed run as its config.json says (epochs raised to
+    ``config.epochs``)."""
+    if resume:
+        run = Path(resume)
+        saved = json.loads((run / "config.json").read_text())
+        net_config = net_config_type(**saved.pop("net"))
+        return run, type(config)(**{**saved, "epochs": config.epochs}), net_config
+    run = next_run(Path(config.log_folder) / kind)
+    run.mkdir(parents=True)
+    (run / "config.json").write_text(json.dumps({**asdict(config), "net": asdict(net_config)}, indent=1))
+    return run, config, net_config
+
+
 def train_style(
     config: StyleTrainConfig, resume: str | None = None, progress: bool = True, net_config: StyleNetConfig | None = None
 ) -> Path:
@@ -79,16 +94,7 @@ def train_style(
 
     torch.set_num_threads(1)
     torch.use_deterministic_algorithms(True)
-    if resume:
-        run = Path(resume)
-        saved = json.loads((run / "config.json").read_text())
-        net_config = StyleNetConfig(**saved.pop("net"))
-        config = StyleTrainConfig(**{**saved, "epochs": config.epochs})
-    else:
-        run = next_run(Path(config.log_folder) / "style")
-        run.mkdir(parents=True)
-        net_config = net_config or StyleNetConfig()
-        (run / "config.json").write_text(json.dumps({**asdict(config), "net": asdict(net_config)}, indent=1))
+    run, config, net_config = open_run(config, resume, "style", net_config or StyleNetConfig(), StyleNetConfig)
     torch.manual_seed(config.seed)
     ds = Dataset.load(config.cache)
     feats, clip_ids = training_windows(ds, "train", config.fraction, config.seed, config.stride)
