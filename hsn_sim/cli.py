@@ -194,7 +194,7 @@ def cmd_train_tracker(args) -> int:
     config = TrackerConfig(
         motions=_library_path(args.motions, "train", log_folder, cache) if not args.resume else "",
         eval_motions=_library_path(args.eval_motions, "held_out", log_folder, cache) if not args.resume else None,
-        timesteps=args.timesteps,
+        **({"timesteps": args.timesteps} if args.timesteps else {}),
         n_envs=args.n_envs,
         seed=args.seed,
         log_folder=str(log_folder),
@@ -202,7 +202,7 @@ def cmd_train_tracker(args) -> int:
         phase_obs=args.phase,
         **({"learning_rate": args.learning_rate} if args.learning_rate else {}),
     )
-    run = train_tracker(config, resume=args.resume)
+    run = train_tracker(config, resume=args.resume, timesteps=args.timesteps)
     print(f"run folder: {run}")
     return 0
 
@@ -564,7 +564,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--motions", default="locomotion", help="motion library .npz, or 'locomotion' (the cache's training-split locomotion)"
     )
     p.add_argument("--eval-motions", default="locomotion", help="library for evaluation, or 'locomotion' (held-out split)")
-    p.add_argument("--timesteps", type=int, default=2_000_000)
+    p.add_argument("--timesteps", type=int, help="total env steps (default 2,000,000; a resumed run keeps its config.yml's)")
     p.add_argument("--n-envs", type=int, default=2)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--resume", help="run folder to continue from its newest checkpoint")

@@ -192,3 +192,21 @@ def test_foot_locking_holds_a_sliding_planted_foot(dataset):
     np.testing.assert_allclose(bones, np.broadcast_to(sk.bone_lengths[1:], bones.shape), atol=1e-6)  # float32 source
     # the right foot, not sliding, stays where it is
     np.testing.assert_allclose(out[:, list(LEGS["right"])], positions[:, list(LEGS["right"])], atol=1e-9)
+
+
+def test_goal_mode_transition_covers_the_gap_at_the_mean_of_its_end_speeds(bank):
+    """A transition of N frames spans N - 1 intervals; its root should leave at the speed the motion before
+    ends with and arrive at the speed the next window begins with, so the gap is their mean times the span."""
+    from hsn_sim.generator.hierarchical import HierarchicalGenerator
+
+    gen = HierarchicalGenerator(bank, InterpModel(Interpolator(InterpConfig(frames=10))))
+    before = bank.motion(5).slice(0, 2).positions
+    placements = gen.plan(before, np.array([[8.0, 0.0], [8.0, 8.0]]), np.random.default_rng(2), goal_mode=True)
+    previous = before
+    for p in placements[:2]:  # far from the goals (a gap is at most half the distance left)
+        placed = bank.placed(p).positions
+        v_before = np.linalg.norm(previous[-1, 0, :2] - previous[-2, 0, :2]) * 30
+        v_after = np.linalg.norm(placed[1, 0, :2] - placed[0, 0, :2]) * 30
+        gap = np.linalg.norm(placed[0, 0, :2] - previous[-1, 0, :2])
+        assert gap == pytest.approx(0.5 * (v_before + v_after) * 9 / 30, rel=1e-6)
+        previous = placed[: p.frames]

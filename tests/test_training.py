@@ -54,8 +54,7 @@ def test_resume_continues_steps_schedule_and_statistics(tiny_run):
     with open(stats_path, "rb") as f:
         before = pickle.load(f).obs_rms.count
     evaluated = np.load(run / "evaluations.npz")["timesteps"].tolist()
-    config.timesteps = 1536
-    train_tracker(config, resume=str(run), progress_bar=False)
+    train_tracker(config, resume=str(run), progress_bar=False, timesteps=1536)
     model = PPO.load(run / "Track-v0.zip")
     assert model.num_timesteps == 1536
     # the schedule's progress is steps / total over the whole run (a fresh start would count from 512 steps)

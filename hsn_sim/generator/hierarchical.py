@@ -98,14 +98,21 @@ class HierarchicalGenerator:
                 if goal_mode:  # the transition walks on the way the motion faces, turning half its allowance
                     turn = np.clip(np.angle(np.exp(1j * (heading - facing))), -limit / 2, limit / 2)
                     across = facing + float(turn)
-                gap = min(speed * (n - 1) / fps, 0.5 * np.linalg.norm(to_goal))
-                window_start = here + gap * np.array([np.cos(across), np.sin(across)])
-                remaining = goal - window_start
-                heading = float(np.arctan2(remaining[1], remaining[0])) if np.linalg.norm(remaining) > 1e-6 else heading
-                distance = float(np.linalg.norm(remaining))
+
+                def aim(entry_speed: float):
+                    """Where the window starts (the transition covers the gap at the mean of its end speeds),
+                    the direction from there to the goal and the distance left."""
+                    gap = min(0.5 * (speed + entry_speed) * (n - 1) / fps, 0.5 * np.linalg.norm(to_goal))
+                    start = here + gap * np.array([np.cos(across), np.sin(across)])
+                    left = goal - start
+                    toward = float(np.arctan2(left[1], left[0])) if np.linalg.norm(left) > 1e-6 else heading
+                    return start, toward, float(np.linalg.norm(left))
+
+                window_start, heading, distance = aim(speed)
                 if goal_mode:  # a window that bends towards the goal, started facing the way the motion faces
                     entry = entry_feature(previous) if len(previous) > 1 else None
                     index = self.bank.query_turn(distance, float(np.angle(np.exp(1j * (heading - facing)))), rng, entry)
+                    window_start, heading, distance = aim(self.bank.entry_speed(index))
                     p = self.bank.place(index, window_start, heading, distance, facing=facing, max_turn=limit)
                 else:  # the paper's search: distance only, the window rotated to the segment's direction
                     p = self.bank.place(self.bank.query(distance, rng), window_start, heading, distance)

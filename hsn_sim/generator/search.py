@@ -25,6 +25,7 @@ from hsn_sim.data.dataset import Dataset, Window
 from hsn_sim.motion import Motion, facing_directions, rotation_z
 
 SIGMA = 0.05  # m
+ENTRY_TRAVEL_SECONDS = 0.3  # the entry feature measures joint travel over this long at the current velocity
 
 
 @dataclass(frozen=True)
@@ -113,6 +114,10 @@ class MemoryBank:
             self._entry = np.stack([entry_feature(self.motion(i).positions[:2]) for i in range(len(self))])
         return self._entry
 
+    def entry_speed(self, index: int) -> float:
+        """Horizontal root speed (m/s) at which window ``index`` begins (from its entry feature's root travel)."""
+        return float(np.linalg.norm(self.entry_features[index, 63:65]) / ENTRY_TRAVEL_SECONDS)
+
     def query_turn(
         self, d: float, turn: float, rng: np.random.Generator, entry: np.ndarray | None = None, choices: int = 5
     ) -> int:
@@ -164,7 +169,7 @@ def entry_feature(frames: np.ndarray, fps: float = 30.0) -> np.ndarray:
     fx, fy = facing_directions(frames[-1:])[0]
     rot = rotation_z(-np.arctan2(fy, fx))
     pose = (frames[-1] - frames[-1, 0]) @ rot.T
-    travel = (frames[-1] - frames[-2]) @ rot.T * fps * 0.3
+    travel = (frames[-1] - frames[-2]) @ rot.T * fps * ENTRY_TRAVEL_SECONDS
     return np.concatenate([pose.ravel(), travel.ravel()])
 
 

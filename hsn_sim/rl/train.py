@@ -108,13 +108,16 @@ def latest_checkpoint(run: Path) -> tuple[Path, Path, int]:
     return zip_path, stats, steps
 
 
-def train_tracker(config: TrackerConfig, resume: str | None = None, progress_bar: bool = True) -> Path:
-    """Train (or resume) a tracker; returns the run folder."""
+def train_tracker(
+    config: TrackerConfig, resume: str | None = None, progress_bar: bool = True, timesteps: int | None = None
+) -> Path:
+    """Train (or resume) a tracker; returns the run folder. A resumed run takes its configuration from its
+    config.yml, its total steps from ``timesteps`` when given."""
     torch.set_num_threads(1)
     if resume:
         run = Path(resume)
         saved = yaml.safe_load((run / "config.yml").read_text())
-        config = TrackerConfig(**{**saved, "timesteps": config.timesteps or saved["timesteps"]})
+        config = TrackerConfig(**{**saved, "timesteps": timesteps or saved["timesteps"]})
     else:
         run = next_run_folder(Path(config.log_folder))
         run.mkdir(parents=True)
@@ -186,7 +189,9 @@ def train_tracker(config: TrackerConfig, resume: str | None = None, progress_bar
             evaluator.best_mean_reward = float(np.max(np.mean(evaluator.evaluations_results, axis=1)))
     start = time.time()
     remaining = config.timesteps - model.num_timesteps
-    if remaining > 0:
+    if remaining <= 0:
+        print(f"{run}: already at {model.num_timesteps} of its {config.timesteps} steps; give more timesteps to continue")
+    else:
         model.learn(
             total_timesteps=remaining,
             callback=callbacks,
