@@ -35,6 +35,16 @@ MAX_SEGMENTS_PER_GOAL = 3  # goal mode: windows placed until one ends within GOA
 GOAL_TOLERANCE = 0.3  # m
 
 
+def _window_start(here: np.ndarray, across: float, goal: np.ndarray, gap: float, heading: float):
+    """Where a window starts: ``gap`` metres from ``here`` along ``across``, at most half the way to ``goal``;
+    with the direction from there to the goal (``heading`` if it is there) and the distance left."""
+    gap = min(gap, 0.5 * float(np.linalg.norm(goal - here)))
+    start = here + gap * np.array([np.cos(across), np.sin(across)])
+    left = goal - start
+    toward = float(np.arctan2(left[1], left[0])) if np.linalg.norm(left) > 1e-6 else heading
+    return start, toward, float(np.linalg.norm(left))
+
+
 class HierarchicalGenerator:
     def __init__(self, bank: MemoryBank, interp: InterpModel, style_model: StyleModel | None = None, foot_locking: bool = True):
         self.bank = bank
@@ -98,24 +108,17 @@ class HierarchicalGenerator:
                 if goal_mode:  # the transition walks on the way the motion faces, turning half its allowance
                     turn = np.clip(np.angle(np.exp(1j * (heading - facing))), -limit / 2, limit / 2)
                     across = facing + float(turn)
-
-                def aim(entry_speed: float):
-                    """Where the window starts (the transition covers the gap at the mean of its end speeds),
-                    the direction from there to the goal and the distance left."""
-                    gap = min(0.5 * (speed + entry_speed) * (n - 1) / fps, 0.5 * np.linalg.norm(to_goal))
-                    start = here + gap * np.array([np.cos(across), np.sin(across)])
-                    left = goal - start
-                    toward = float(np.arctan2(left[1], left[0])) if np.linalg.norm(left) > 1e-6 else heading
-                    return start, toward, float(np.linalg.norm(left))
-
-                window_start, heading, distance = aim(speed)
+                span = (n - 1) / fps  # a transition's N frames span N - 1 intervals
+                window_start, heading_on, distance = _window_start(here, across, goal, speed * span, heading)
                 if goal_mode:  # a window that bends towards the goal, started facing the way the motion faces
                     entry = entry_feature(previous) if len(previous) > 1 else None
-                    index = self.bank.query_turn(distance, float(np.angle(np.exp(1j * (heading - facing)))), rng, entry)
-                    window_start, heading, distance = aim(self.bank.entry_speed(index))
-                    p = self.bank.place(index, window_start, heading, distance, facing=facing, max_turn=limit)
+                    index = self.bank.query_turn(distance, float(np.angle(np.exp(1j * (heading_on - facing)))), rng, entry)
+                    # the transition covers its gap at the mean of the speeds it leaves and arrives at
+                    gap = 0.5 * (speed + self.bank.entry_speed(index)) * span
+                    window_start, heading_on, distance = _window_start(here, across, goal, gap, heading)
+                    p = self.bank.place(index, window_start, heading_on, distance, facing=facing, max_turn=limit)
                 else:  # the paper's search: distance only, the window rotated to the segment's direction
-                    p = self.bank.place(self.bank.query(distance, rng), window_start, heading, distance)
+                    p = self.bank.place(self.bank.query(distance, rng), window_start, heading_on, distance)
                 placements.append(p)
                 placed = self.bank.placed(p).positions
                 here, last, previous = placed[-1, 0, :2].copy(), placed[-1], placed[-2:]
