@@ -72,8 +72,16 @@ class WindowClassifier(nn.Module):
         self.head = nn.Linear(width, len(classes))
 
     def forward(self, feats: torch.Tensor) -> torch.Tensor:
-        x = ((feats - self.mean) / self.std).transpose(1, 2)
-        return self.head(self.body(x).mean(-1))
+        return self.head(self._pooled(feats))
+
+    def _pooled(self, feats: torch.Tensor) -> torch.Tensor:
+        return self.body(((feats - self.mean) / self.std).transpose(1, 2)).mean(-1)
+
+    @torch.no_grad()
+    def embed(self, feats: np.ndarray) -> np.ndarray:
+        """(N, width) the features the classifier's head reads: a motion encoder trained on real labels."""
+        self.eval()
+        return self._pooled(torch.as_tensor(feats, dtype=torch.float32)).numpy()
 
     @torch.no_grad()
     def predict(self, feats: np.ndarray) -> np.ndarray:
@@ -119,6 +127,16 @@ def diversity(
         outs = np.stack([root_relative(model.transfer(x, ds.window_motion(windows[s])).positions) for s in styles])
         spreads.append(outs.std(axis=0).mean())
     return float(np.mean(spreads))
+
+
+def frechet_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """||mu_a - mu_b||^2 + Tr(S_a + S_b - 2 (S_a S_b)^(1/2)) of two feature sets (N, D)."""
+    mu_a, mu_b = a.mean(0), b.mean(0)
+    s_a, s_b = np.cov(a, rowvar=False), np.cov(b, rowvar=False)
+    w, v = np.linalg.eigh(s_a)
+    root_a = (v * np.sqrt(np.clip(w, 0, None))) @ v.T
+    cross = np.linalg.eigvalsh(root_a @ s_b @ root_a)
+    return float(np.sum((mu_a - mu_b) ** 2) + np.trace(s_a) + np.trace(s_b) - 2 * np.sum(np.sqrt(np.clip(cross, 0, None))))
 
 
 def feasibility_of(motions: list[Motion]) -> dict:

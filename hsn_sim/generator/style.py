@@ -116,19 +116,17 @@ class StyleTransferNet(nn.Module):
         return self.decoder(fused.transpose(1, 2)).transpose(1, 2)
 
 
-class StyleModel:
-    """The network with its feature statistics: the library's face of short-range generation."""
+class FeatureCodec:
+    """Motions to normalised network features and back, with the statistics of the training windows
+    (shared by the style model and the short-range baselines)."""
 
-    def __init__(self, net: StyleTransferNet, normalizer: Normalizer, fps: float = 30.0, meta: dict | None = None):
-        self.net = net.eval()
+    def __init__(self, normalizer: Normalizer, fps: float = 30.0):
         self.normalizer = normalizer
         self.fps = fps
-        self.meta = dict(meta or {})
         n = normalizer.to_dict()
         self._mean, self._std = n["mean"], n["std"]
         self._rmean, self._rstd = n["route_mean"], n["route_std"]
 
-    # --- tensors ---
     def normalize(self, features: torch.Tensor) -> torch.Tensor:
         return (features - self._mean) / self._std
 
@@ -138,6 +136,41 @@ class StyleModel:
     def route_of(self, x: torch.Tensor) -> torch.Tensor:
         """Normalised route of normalised features."""
         return (route(self.denormalize(x), self.fps) - self._rmean) / self._rstd
+
+    def _window_tensor(self, motion: Motion) -> torch.Tensor:
+        if motion.fps != self.fps:
+            raise ValueError(f"the model works at {self.fps:g} fps, the motion is at {motion.fps:g}")
+        feats = motion_features(motion.positions, motion.fps)
+        return self.normalize(torch.as_tensor(feats, dtype=torch.float32))[None]
+
+    def _to_motion(self, x: torch.Tensor, like: Motion, yaw: float, shift: np.ndarray, provenance: dict) -> Motion:
+        feats = self.denormalize(x[0]).double().numpy()
+        positions = features_to_positions(feats, self.fps)
+        positions = fit_skeleton(positions, canonical_source=True)  # exact bone lengths
+        rot = np.array([[np.cos(-yaw), -np.sin(-yaw), 0.0], [np.sin(-yaw), np.cos(-yaw), 0.0], [0.0, 0.0, 1.0]])
+        positions = (positions - shift) @ rot.T  # back from the canonical frame to the content's place
+        return Motion(positions, like.fps, {**like.provenance, **provenance})
+
+    def _content_tensor(self, content: Motion) -> tuple[torch.Tensor, float, np.ndarray]:
+        yaw, shift = content.canonical_frame_transform(0)
+        return self._window_tensor(content.transformed(yaw, shift)), yaw, shift
+
+    def _style_tensor(self, style: Motion, frames: int, seed: int | None) -> torch.Tensor:
+        """Normalised features of the style clip; a longer one is cut to ``frames`` where ``seed`` says."""
+        s = self._window_tensor(style.canonicalized(0))
+        if s.shape[1] > frames:
+            start = int(np.random.default_rng(seed).integers(0, s.shape[1] - frames + 1)) if seed is not None else 0
+            s = s[:, start : start + frames]
+        return s
+
+
+class StyleModel(FeatureCodec):
+    """The network with its feature statistics: the library's face of short-range generation."""
+
+    def __init__(self, net: StyleTransferNet, normalizer: Normalizer, fps: float = 30.0, meta: dict | None = None):
+        super().__init__(normalizer, fps)
+        self.net = net.eval()
+        self.meta = dict(meta or {})
 
     def encode(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(content features with the route, style features) of normalised features (B, T, 65)."""
@@ -173,20 +206,6 @@ class StyleModel:
         return terms
 
     # --- motions ---
-    def _window_tensor(self, motion: Motion) -> torch.Tensor:
-        if motion.fps != self.fps:
-            raise ValueError(f"the style model works at {self.fps:g} fps, the motion is at {motion.fps:g}")
-        feats = motion_features(motion.positions, motion.fps)
-        return self.normalize(torch.as_tensor(feats, dtype=torch.float32))[None]
-
-    def _to_motion(self, x: torch.Tensor, like: Motion, yaw: float, shift: np.ndarray, provenance: dict) -> Motion:
-        feats = self.denormalize(x[0]).double().numpy()
-        positions = features_to_positions(feats, self.fps)
-        positions = fit_skeleton(positions, canonical_source=True)  # exact bone lengths
-        rot = np.array([[np.cos(-yaw), -np.sin(-yaw), 0.0], [np.sin(-yaw), np.cos(-yaw), 0.0], [0.0, 0.0, 1.0]])
-        positions = (positions - shift) @ rot.T  # back from the canonical frame to the content's place
-        return Motion(positions, like.fps, {**like.provenance, **provenance})
-
     @torch.no_grad()
     def reconstruct(self, motion: Motion) -> Motion:
         """Encode and decode a motion (any length: the network is convolutional in time)."""
@@ -199,13 +218,9 @@ class StyleModel:
     def transfer(self, content: Motion, style: Motion, seed: int | None = None) -> Motion:
         """Content's actions and route in the style of ``style``. For a style clip longer than the content,
         ``seed`` picks which stretch of it gives the style (the first one without a seed)."""
-        yaw, shift = content.canonical_frame_transform(0)
-        x = self._window_tensor(content.transformed(yaw, shift))
-        s = self._window_tensor(style.canonicalized(0))
+        x, yaw, shift = self._content_tensor(content)
         T = x.shape[1]
-        if s.shape[1] > T:
-            start = int(np.random.default_rng(seed).integers(0, s.shape[1] - T + 1)) if seed is not None else 0
-            s = s[:, start : start + T]
+        s = self._style_tensor(style, T, seed)
         h_c, _ = self.encode(x)
         h_s = self.net.style(s)
         if h_s.shape[1] < T:  # a shorter style clip: its style, constant in time by L_cst, is repeated
