@@ -62,6 +62,7 @@ def summary(name: str, r: dict) -> list[tuple[str, str]]:
     if name == "ik":
         return [
             ("IK frames/s (one core)", f"{r['frames_per_second']:.0f}"),
+            ("IK speed / real time (30 fps)", f"{r['frames_per_second'] / 30:.0f}x"),
             ("IK residual mean (mm)", f"{1000 * r['residual_mean_m']:.2f}"),
         ]
     if name == "generation":

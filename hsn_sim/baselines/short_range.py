@@ -297,7 +297,7 @@ class QuaterNet(FeatureCodec):
         x, yaw, shift = self._content_tensor(content)
         feats = self.denormalize(x)
         warm_motion = style.canonicalized(0).slice(0, WARM_UP)
-        warm = torch.as_tensor(warm_motion.positions, dtype=torch.float32)[None]
+        warm = torch.tensor(warm_motion.positions, dtype=torch.float32)[None]
         warm = warm - torch.cat([warm[:, -1:, :1, :2], torch.zeros(1, 1, 1, 1)], -1)  # its last root over the origin
         generated, _ = self.rollout(warm, feats[:, :, 63:65], x.shape[1])
         positions = generated[0].double().numpy()
