@@ -208,6 +208,7 @@ def cmd_train_tracker(args) -> int:
 
 
 def cmd_train_style(args) -> int:
+    from hsn_sim.generator.style import StyleNetConfig
     from hsn_sim.generator.train_style import StyleTrainConfig, train_style
 
     config = StyleTrainConfig(
@@ -219,7 +220,7 @@ def cmd_train_style(args) -> int:
         device=args.device,
         log_folder=args.log_folder,
     )
-    run = train_style(config, resume=args.resume)
+    run = train_style(config, resume=args.resume, net_config=StyleNetConfig(content_route=args.content_route))
     print(f"run folder: {run}; model: {run / 'model.pt'}")
     return 0
 
@@ -582,6 +583,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--epochs", type=int, default=15)
     p.add_argument("--fraction", type=float, default=1.0, help="share of the training files to use (0.1 .. 1.0)")
     p.add_argument("--no-transfer-loss", action="store_true", help="ablation: train without L_trn")
+    p.add_argument(
+        "--content-route",
+        choices=["full", "ground"],
+        default="full",
+        help="route channels in the content code: all (the paper's) or the root's ground path only",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     p.add_argument("--resume", help="run folder to continue from its last epoch")

@@ -146,3 +146,19 @@ def test_training_is_deterministic_and_resumes_exactly(dataset, imported, tmp_pa
     a, b = StyleModel.load(run_a / "model.pt"), StyleModel.load(run_b / "model.pt")
     for (name, pa), pb in zip(a.net.state_dict().items(), b.net.state_dict().values(), strict=True):
         torch.testing.assert_close(pa, pb, rtol=0, atol=0, msg=name)
+
+
+def test_ground_content_route_keeps_only_the_root_ground_path(windows):
+    """With content_route="ground" the content code carries the root's ground position and velocity
+    (route channels 0, 1, 3, 4) and nothing of its height or the feet, where posture and gait live."""
+    feats, _ = windows
+    normalizer = Normalizer.fit(feats)
+    model = StyleModel(StyleTransferNet(StyleNetConfig(content_route="ground")), normalizer)
+    x = model.normalize(torch.as_tensor(feats[:2]))
+    h_c, _ = model.encode(x)
+    assert h_c.shape[-1] == StyleNetConfig().content_channels + 4
+    torch.testing.assert_close(h_c[..., -4:], model.route_of(x)[..., [0, 1, 3, 4]])
+    full, _ = StyleModel(StyleTransferNet(StyleNetConfig()), normalizer).encode(x)
+    assert full.shape[-1] == StyleNetConfig().content_channels + 30
+    with pytest.raises(ValueError, match="content_route 'feet'"):
+        StyleTransferNet(StyleNetConfig(content_route="feet"))

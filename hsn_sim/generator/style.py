@@ -58,6 +58,13 @@ class StyleNetConfig:
     fused_channels: int = 64
     hidden: int = 128
     decoder_hidden: int = 256
+    content_route: str = "full"  # the route channels the content code carries: "full" or "ground" (see ROUTE_CHANNELS)
+
+
+# The route (features.route: root position 0-2, root velocity 3-5, foot positions 6-17, foot
+# velocities 18-29) appended to the content code: all of it, as the paper says, or only the root's
+# ground position and velocity, since root height and foot placement also carry style (posture, gait).
+ROUTE_CHANNELS = {"full": list(range(N_ROUTE)), "ground": [0, 1, 3, 4]}
 
 
 class BilinearFusion(nn.Module):
@@ -96,7 +103,10 @@ class StyleTransferNet(nn.Module):
             layers += [nn.Conv1d(width, out, 11, padding=5), nn.Tanh() if k == 3 else nn.LeakyReLU(0.2)]
             width = out
         self.style_encoder = nn.Sequential(*layers)
-        self.bilinear = BilinearFusion(c.content_channels + N_ROUTE, c.style_channels, c.fused_channels)
+        if c.content_route not in ROUTE_CHANNELS:
+            raise ValueError(f"content_route {c.content_route!r}: choose one of {sorted(ROUTE_CHANNELS)}")
+        self.route_channels = ROUTE_CHANNELS[c.content_route]
+        self.bilinear = BilinearFusion(c.content_channels + len(self.route_channels), c.style_channels, c.fused_channels)
         self.decoder = nn.Sequential(
             nn.Conv1d(c.fused_channels, c.decoder_hidden, 3, padding=1),
             nn.LeakyReLU(0.2),
@@ -106,7 +116,7 @@ class StyleTransferNet(nn.Module):
     # All tensors are (B, T, C); convolutions run on (B, C, T).
     def content(self, x: torch.Tensor, route_norm: torch.Tensor) -> torch.Tensor:
         h = self.content_encoder(x.transpose(1, 2)).transpose(1, 2)
-        return torch.cat([h, route_norm], -1)
+        return torch.cat([h, route_norm[..., self.route_channels]], -1)
 
     def style(self, x: torch.Tensor) -> torch.Tensor:
         return self.style_encoder(x.transpose(1, 2)).transpose(1, 2)
