@@ -220,7 +220,8 @@ def cmd_train_style(args) -> int:
         device=args.device,
         log_folder=args.log_folder,
     )
-    run = train_style(config, resume=args.resume, net_config=StyleNetConfig(content_route=args.content_route))
+    net_config = StyleNetConfig(**({"content_route": args.content_route} if args.content_route else {}))
+    run = train_style(config, resume=args.resume, net_config=net_config)
     print(f"run folder: {run}; model: {run / 'model.pt'}")
     return 0
 
@@ -585,9 +586,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-transfer-loss", action="store_true", help="ablation: train without L_trn")
     p.add_argument(
         "--content-route",
-        choices=["full", "ground"],
-        default="full",
-        help="route channels in the content code: all (the paper's) or the root's ground path only",
+        choices=["ground", "full"],
+        help="route channels in the content code: the root's ground path (default) or all of it (the paper's reading)",
     )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="cpu", choices=["cpu", "cuda"])

@@ -158,7 +158,7 @@ def test_ground_content_route_keeps_only_the_root_ground_path(windows):
     h_c, _ = model.encode(x)
     assert h_c.shape[-1] == StyleNetConfig().content_channels + 4
     torch.testing.assert_close(h_c[..., -4:], model.route_of(x)[..., [0, 1, 3, 4]])
-    full, _ = StyleModel(StyleTransferNet(StyleNetConfig()), normalizer).encode(x)
+    full, _ = StyleModel(StyleTransferNet(StyleNetConfig(content_route="full")), normalizer).encode(x)
     assert full.shape[-1] == StyleNetConfig().content_channels + 30
     with pytest.raises(ValueError, match="content_route 'feet'"):
         StyleTransferNet(StyleNetConfig(content_route="feet"))

@@ -8,8 +8,14 @@ Architecture (paper and its supplementary material; the rest is ours, as stated)
   amplitudes); without it the content code carries the whole motion and the decoder learns to
   ignore the style branch (a model trained without it transferred no style at all: the style
   classifier still recognised the content's style in 94 % of the outputs);
-  the moving route c (30 channels, normalised) is appended, so h_c has C_ctn = 46 channels
-  (the paper: "the moving route is treated as a part of the content feature");
+  the moving route c (normalised) is appended: with ``content_route="full"`` all 30 channels
+  (root and foot positions and velocities), so h_c has C_ctn = 46 channels, the paper's reading
+  ("the moving route is treated as a part of the content feature"); with ``"ground"`` (the
+  pretrained model's) only the root's ground position and velocity, C_ctn = 20. Ours: the root's
+  height and the feet's placement carry much of a style (a hunched or a wide-legged walk), and
+  given to the decoder with the content they passed the content's style through (the style
+  classifier found the content's style in 48 % of transfers, the style source's in 9 %; with the
+  ground route 9 % and 34 %). L_rte still compares the full route;
 - style encoder phi_es: four Conv1d k=11 (65 -> 128 -> 128 -> 128 -> 32), LeakyReLU inside, Tanh at
   the end (receptive field 41 frames, about 1.4 s at 30 fps);
 - fusion per time step: B(h_c, h_s) = h_c W h_s^T, W in R^(C_ctn x C_out x C_sty) with C_out = 64
@@ -47,7 +53,7 @@ from hsn_sim.motion import Motion
 from hsn_sim.paths import policies_dir
 from hsn_sim.retarget import fit_skeleton
 
-MODEL_VERSION = 2
+MODEL_VERSION = 3  # 3: the content code's route channels are configurable (default: the ground path)
 WINDOW = 120
 
 
@@ -58,7 +64,7 @@ class StyleNetConfig:
     fused_channels: int = 64
     hidden: int = 128
     decoder_hidden: int = 256
-    content_route: str = "full"  # the route channels the content code carries: "full" or "ground" (see ROUTE_CHANNELS)
+    content_route: str = "ground"  # the route channels the content code carries: "ground" or "full" (see ROUTE_CHANNELS)
 
 
 # The route (features.route: root position 0-2, root velocity 3-5, foot positions 6-17, foot
