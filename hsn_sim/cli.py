@@ -391,6 +391,7 @@ DEFAULT_GOALS = [(3.0, 0.0), (5.0, 3.0), (2.0, 5.0)]
 
 
 CONTROLLER_INTERP = "interp10"  # short transitions: a tracker stalls in the 40-frame ones (they glide instead of stepping)
+CONTROLLER_POLICY = "tracker_controller"  # the tracker fine-tuned on the controller's generated references
 
 
 def demo_bank(cache: Path):
@@ -423,7 +424,7 @@ def cmd_demo(args) -> int:
     generator = HierarchicalGenerator(
         demo_bank(cache), default_interp_model(CONTROLLER_INTERP), default_style_model() if args.style else None
     )
-    policy = ZeroPolicy() if args.policy == "zero" else TrackerPolicy.load(args.policy or policies_dir() / "tracker")
+    policy = ZeroPolicy() if args.policy == "zero" else TrackerPolicy.load(args.policy or policies_dir() / CONTROLLER_POLICY)
     style = args.style
     if style and style != "random" and (Path(style).exists() or "@" in style):
         style = load_motion_or_window(style, cache)
@@ -634,7 +635,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--video", help="render to this mp4 (default without a display: demo.mp4)")
     p.add_argument("--headless", action="store_true", help="neither viewer nor video: just the JSON summary")
     p.add_argument("--json", help="also write the summary to this file")
-    p.add_argument("--policy", help="tracker policy folder (default: policies/tracker), or 'zero' for PD on the reference")
+    p.add_argument(
+        "--policy", help=f"tracker policy folder (default: policies/{CONTROLLER_POLICY}), or 'zero' for PD on the reference"
+    )
     p.add_argument("--camera", default="track", help="track or fixed")
     p.add_argument("--reset-on-fall", action="store_true", help="put a fallen character back onto the reference")
     p.add_argument("--cache")

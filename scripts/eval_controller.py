@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from hsn_sim.cli import CONTROLLER_INTERP, demo_bank
+from hsn_sim.cli import CONTROLLER_INTERP, CONTROLLER_POLICY, demo_bank
 from hsn_sim.controller import Controller, ControllerConfig, ZeroPolicy
 from hsn_sim.generator.hierarchical import HierarchicalGenerator
 from hsn_sim.generator.interp import default_interp_model
@@ -39,7 +39,7 @@ def scenario_goals(start_xy: np.ndarray, heading: float, seed: int) -> np.ndarra
 
 def main() -> None:
     parser = argparse.ArgumentParser()
-    parser.add_argument("--policy", help="tracker policy folder (default: policies/tracker) or 'zero'")
+    parser.add_argument("--policy", help=f"tracker policy folder (default: policies/{CONTROLLER_POLICY}) or 'zero'")
     parser.add_argument("--scenarios", type=int, default=20)
     parser.add_argument("--benchmark", action="store_true", help="one 60 s scenario for the real-time factor")
     parser.add_argument("--cache", default=str(cache_dir()))
@@ -47,7 +47,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     generator = HierarchicalGenerator(demo_bank(Path(args.cache)), default_interp_model(CONTROLLER_INTERP))
-    policy = ZeroPolicy() if args.policy == "zero" else TrackerPolicy.load(args.policy or policies_dir() / "tracker")
+    policy = ZeroPolicy() if args.policy == "zero" else TrackerPolicy.load(args.policy or policies_dir() / CONTROLLER_POLICY)
     rows = []
     for seed in [0] if args.benchmark else range(args.scenarios):
         probe = Controller(generator, policy, seed=seed)  # the start state this seed draws

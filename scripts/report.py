@@ -36,7 +36,7 @@ import torch
 from hsn_sim.baselines.long_range import TransitionBaseline
 from hsn_sim.baselines.short_range import DeepSyn, QuaterNet
 from hsn_sim.data.dataset import Dataset
-from hsn_sim.generator.evaluate_interp import linear_transition, per_frame_error, slerp_transition
+from hsn_sim.generator.evaluate_interp import linear_transition, per_frame_error, plot_transition_errors, slerp_transition
 from hsn_sim.generator.evaluate_style import (
     WindowClassifier,
     _labelled,
@@ -198,7 +198,7 @@ def long_range(args, ds: Dataset, report: dict) -> None:
             "per_frame_error_mm": {k: (1000 * v).round(2).tolist() for k, v in errors.items()},
             "mean_bone_length_error_mm": {k: 1000 * bone_length_error(v) for k, v in predictions.items()},
         }
-        plot_fig6a(report["fig6a"], Path(args.out) / "images" / "report_fig6a_transitions.png")
+        plot_transition_errors(report["fig6a"], str(Path(args.out) / "images" / "report_fig6a_transitions.png"))
     with timed("transition feasibility"):
         rows = {}
         for k, inner in list(predictions.items()) + [("real D_R gaps", clips[:, 2:n])]:
@@ -233,24 +233,6 @@ def plot_fig4a(fig4a: dict, out: Path) -> None:
     plt.close(fig)
 
 
-def plot_fig6a(fig6a: dict, out: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 3.4))
-    for name, values in fig6a["per_frame_error_mm"].items():
-        ax.plot(np.arange(1, len(values) + 1), values, label=f"{name} ({fig6a['mean_error_mm'][name]:.0f} mm)")
-    ax.set_xlabel("transition frame")
-    ax.set_ylabel("mean joint position error (mm)")
-    ax.set_title(f"{fig6a['transitions']} held-out gaps of {fig6a['frames']} frames", fontsize=9)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
-
-
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--baselines", default=str(policies_dir() / "baselines"))
@@ -275,7 +257,9 @@ def main() -> None:
     if args.only != "short":
         long_range(args, ds, report)
     report["wall_seconds"] = {**report.get("wall_seconds", {}), **WALL}
-    report["settings"] = {k: v for k, v in vars(args).items() if k not in ("only",)}
+    settings = {k: v for k, v in vars(args).items() if k != "only"}
+    for part in ("short", "long") if args.only is None else (args.only,):
+        report.setdefault("settings", {})[part] = settings
     path.write_text(json.dumps(report, indent=1))
     print(f"wrote {path}")
 

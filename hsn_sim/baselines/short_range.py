@@ -44,7 +44,7 @@ from hsn_sim.generator.artifact import load_model, save_model
 from hsn_sim.generator.features import N_FEATURES, N_ROUTE, Normalizer, features_to_positions
 from hsn_sim.generator.style import FeatureCodec, gram
 from hsn_sim.generator.train_style import training_windows
-from hsn_sim.motion import Motion
+from hsn_sim.motion import Motion, rotation_z
 from hsn_sim.skeleton import canonical
 
 MODEL_VERSION = 1
@@ -304,8 +304,7 @@ class QuaterNet(FeatureCodec):
         positions[:, :, :2] -= positions[:1, :1, :2]  # the route starts where the content's does
         first = features_to_positions(feats[0].double().numpy())[0, 0, :2]
         positions[:, :, :2] += first
-        rot = np.array([[np.cos(-yaw), -np.sin(-yaw), 0.0], [np.sin(-yaw), np.cos(-yaw), 0.0], [0.0, 0.0, 1.0]])
-        return Motion((positions - shift) @ rot.T, content.fps, {**content.provenance, "generated": "quaternet"})
+        return Motion((positions - shift) @ rotation_z(-yaw).T, content.fps, {**content.provenance, "generated": "quaternet"})
 
     def save(self, path) -> None:
         save_model(

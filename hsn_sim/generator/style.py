@@ -49,7 +49,7 @@ from torch import nn
 
 from hsn_sim.generator.artifact import load_model, save_model
 from hsn_sim.generator.features import N_FEATURES, N_ROUTE, Normalizer, features_to_positions, motion_features, route
-from hsn_sim.motion import Motion
+from hsn_sim.motion import Motion, rotation_z
 from hsn_sim.paths import policies_dir
 from hsn_sim.retarget import fit_skeleton
 
@@ -163,8 +163,7 @@ class FeatureCodec:
         feats = self.denormalize(x[0]).double().numpy()
         positions = features_to_positions(feats, self.fps)
         positions = fit_skeleton(positions, canonical_source=True)  # exact bone lengths
-        rot = np.array([[np.cos(-yaw), -np.sin(-yaw), 0.0], [np.sin(-yaw), np.cos(-yaw), 0.0], [0.0, 0.0, 1.0]])
-        positions = (positions - shift) @ rot.T  # back from the canonical frame to the content's place
+        positions = (positions - shift) @ rotation_z(-yaw).T  # back from the canonical frame to the content's place
         return Motion(positions, like.fps, {**like.provenance, **provenance})
 
     def _content_tensor(self, content: Motion) -> tuple[torch.Tensor, float, np.ndarray]:
