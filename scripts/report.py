@@ -54,15 +54,6 @@ from hsn_sim.motion import FPS, Motion
 from hsn_sim.paths import cache_dir, policies_dir
 from hsn_sim.skeleton import canonical
 
-PAPER = {
-    "fvd": {"ours": 179.8, "deepsyn": 281.5, "quaternet": 341.1},
-    "table1": {
-        "deepsyn": {"quaternet": 0.376, "ours": 0.663},
-        "quaternet": {"deepsyn": 0.419, "ours": 0.753},
-        "ours": {"deepsyn": 0.283, "quaternet": 0.504},
-    },
-    "diversity_short_vs_full": (0.226, 0.347),
-}
 SHORT_NAMES = {"ours": "ours (HSN style transfer)", "deepsyn": "DeepSyn", "quaternet": "QuaterNet"}
 FRACTIONS = (10, 30, 50, 100)
 WALL: dict[str, float] = {}

@@ -135,10 +135,6 @@ class TransitionBaseline:
         self.name, self.net, self.config = name, net.eval(), config
         self.meta = dict(meta or {})
 
-    @property
-    def frames(self) -> int:
-        return self.config.frames
-
     @torch.no_grad()
     def predict(self, clips: torch.Tensor) -> torch.Tensor:
         steps = clips.shape[1] - 4

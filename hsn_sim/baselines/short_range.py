@@ -87,13 +87,33 @@ class DeepSynNet(nn.Module):
         return self.decoder(self.dropout(up)).transpose(1, 2)
 
 
-class DeepSyn(FeatureCodec):
-    kind = "hsn_sim.baseline.deepsyn"
+class ShortRangeBaseline(FeatureCodec):
+    """A trained network with the feature statistics of its training windows, saved as one tagged file."""
 
-    def __init__(self, net: DeepSynNet, normalizer: Normalizer, fps: float = 30.0, meta: dict | None = None):
+    kind: str  # the artifact's tag
+    title: str  # its name in errors
+    net_type: type
+
+    def __init__(self, net: nn.Module, normalizer: Normalizer, fps: float = 30.0, meta: dict | None = None):
         super().__init__(normalizer, fps)
         self.net = net.eval()
         self.meta = dict(meta or {})
+
+    def save(self, path) -> None:
+        save_model(
+            path, self.kind, MODEL_VERSION, state_dict=self.net.state_dict(), normalizer=self.normalizer.to_dict(), meta=self.meta
+        )
+
+    @classmethod
+    def load(cls, path):
+        blob = load_model(path, cls.kind, MODEL_VERSION, cls.title)
+        net = cls.net_type()
+        net.load_state_dict(blob["state_dict"])
+        return cls(net, Normalizer.from_dict(blob["normalizer"]), meta=blob.get("meta"))
+
+
+class DeepSyn(ShortRangeBaseline):
+    kind, title, net_type = "hsn_sim.baseline.deepsyn", "DeepSyn baseline", DeepSynNet
 
     def synthesize(self, x: torch.Tensor) -> torch.Tensor:
         return self.net.control(self.route_of(x).transpose(1, 2))
@@ -117,18 +137,6 @@ class DeepSyn(FeatureCodec):
         with torch.no_grad():
             out = self.net.decode(torch.relu(h))[:, :frames]
         return self._to_motion(out, content, yaw, shift, {"generated": "deepsyn"})
-
-    def save(self, path) -> None:
-        save_model(
-            path, self.kind, MODEL_VERSION, state_dict=self.net.state_dict(), normalizer=self.normalizer.to_dict(), meta=self.meta
-        )
-
-    @classmethod
-    def load(cls, path) -> DeepSyn:
-        blob = load_model(path, cls.kind, MODEL_VERSION, "DeepSyn baseline")
-        net = DeepSynNet()
-        net.load_state_dict(blob["state_dict"])
-        return cls(net, Normalizer.from_dict(blob["normalizer"]), meta=blob.get("meta"))
 
 
 def _batches(n: int, size: int, generator: torch.Generator):
@@ -262,13 +270,11 @@ class QuaterNetNet(nn.Module):
         return raw, height + y[:, 80:], state
 
 
-class QuaterNet(FeatureCodec):
-    kind = "hsn_sim.baseline.quaternet"
+class QuaterNet(ShortRangeBaseline):
+    kind, title, net_type = "hsn_sim.baseline.quaternet", "QuaterNet baseline", QuaterNetNet
 
     def __init__(self, net: QuaterNetNet, normalizer: Normalizer, fps: float = 30.0, meta: dict | None = None):
-        super().__init__(normalizer, fps)
-        self.net = net.eval()
-        self.meta = dict(meta or {})
+        super().__init__(net, normalizer, fps, meta)
         self.chain = BoneChain()
 
     def rollout(self, warm: torch.Tensor, control: torch.Tensor, frames: int):
@@ -305,18 +311,6 @@ class QuaterNet(FeatureCodec):
         first = features_to_positions(feats[0].double().numpy())[0, 0, :2]
         positions[:, :, :2] += first
         return Motion((positions - shift) @ rotation_z(-yaw).T, content.fps, {**content.provenance, "generated": "quaternet"})
-
-    def save(self, path) -> None:
-        save_model(
-            path, self.kind, MODEL_VERSION, state_dict=self.net.state_dict(), normalizer=self.normalizer.to_dict(), meta=self.meta
-        )
-
-    @classmethod
-    def load(cls, path) -> QuaterNet:
-        blob = load_model(path, cls.kind, MODEL_VERSION, "QuaterNet baseline")
-        net = QuaterNetNet()
-        net.load_state_dict(blob["state_dict"])
-        return cls(net, Normalizer.from_dict(blob["normalizer"]), meta=blob.get("meta"))
 
 
 def train_quaternet(config: BaselineTrainConfig, ds=None, progress=None) -> QuaterNet:
