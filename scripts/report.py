@@ -49,10 +49,9 @@ from hsn_sim.generator.features import window_features
 from hsn_sim.generator.interp import InterpModel, blend_seams
 from hsn_sim.generator.style import StyleModel
 from hsn_sim.generator.train_interp import generate, transition_clips
-from hsn_sim.metrics import jerk
+from hsn_sim.metrics import bone_length_error, jerk
 from hsn_sim.motion import FPS, Motion
 from hsn_sim.paths import cache_dir, policies_dir
-from hsn_sim.skeleton import canonical
 
 SHORT_NAMES = {"ours": "ours (HSN style transfer)", "deepsyn": "DeepSyn", "quaternet": "QuaterNet"}
 FRACTIONS = (10, 30, 50, 100)
@@ -187,7 +186,9 @@ def long_range(args, ds: Dataset, report: dict) -> None:
             "frames": n,
             "mean_error_mm": {k: 1000 * float(v.mean()) for k, v in errors.items()},
             "per_frame_error_mm": {k: (1000 * v).round(2).tolist() for k, v in errors.items()},
-            "mean_bone_length_error_mm": {k: 1000 * bone_length_error(v) for k, v in predictions.items()},
+            "max_bone_length_error_mm": {
+                k: 1000 * bone_length_error(v.double().numpy().reshape(-1, 21, 3)) for k, v in predictions.items()
+            },
         }
         plot_transition_errors(report["fig6a"], str(Path(args.out) / "images" / "report_fig6a_transitions.png"))
     with timed("transition feasibility"):
@@ -196,13 +197,6 @@ def long_range(args, ds: Dataset, report: dict) -> None:
             seqs = torch.cat([clips[:, :2], inner, clips[:, n:]], 1).double().numpy()
             rows[k] = feasibility_row([Motion(s, FPS) for s in seqs])
         report["feasibility_transitions"] = rows
-
-
-def bone_length_error(inner: torch.Tensor) -> float:
-    """Mean absolute deviation (m) of every predicted bone from the canonical skeleton's length."""
-    sk = canonical()
-    p = inner.double().numpy()
-    return float(np.abs(np.linalg.norm(p[..., 1:, :] - p[..., sk.parents[1:], :], axis=-1) - sk.bone_lengths[1:]).mean())
 
 
 def plot_fig4a(fig4a: dict, out: Path) -> None:

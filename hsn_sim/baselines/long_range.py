@@ -15,7 +15,8 @@ training the adversarial signal alone does not bring the frames to the end state
 MT-VAE (Yan et al., "MT-VAE: learning motion transformations to generate multimodal human
 dynamics", ECCV 2018): LSTM encoders embed the context and the ground-truth transition; the
 motion transformation (the difference of the two embeddings) is encoded as a Gaussian latent z
-(KL weight 0.01); an LSTM decoder given the context embedding and z unrolls the inner frames. At
+(KL weight 0.01); a recurrent (GRU-cell) decoder given the context embedding and z unrolls the inner
+frames. At
 evaluation z is the prior's mean (0), the deterministic prediction.
 """
 
