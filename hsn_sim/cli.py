@@ -201,6 +201,9 @@ def cmd_train_tracker(args) -> int:
         device=args.device,
         phase_obs=args.phase,
         **({"learning_rate": args.learning_rate} if args.learning_rate else {}),
+        controller_envs=args.controller_envs,
+        controller_cache=str(cache),
+        init_from=args.init_from,
     )
     run = train_tracker(config, resume=args.resume, timesteps=args.timesteps)
     print(f"run folder: {run}")
@@ -578,6 +581,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--learning-rate", type=float, help="PPO's initial learning rate, decaying linearly (default: TrackerConfig's)"
     )
     p.add_argument("--phase", action="store_true", help="DeepMimic's one-clip mode: the clip's phase is observed")
+    p.add_argument(
+        "--controller-envs",
+        type=int,
+        default=0,
+        help="how many of the environments run the controller's loop (hsn_sim/ControlTrack-v0: random goal scenarios, "
+        "the reference planned live from the cache's walks); the evaluation then runs there",
+    )
+    p.add_argument("--init-from", help="exported policy folder to start from (fine-tuning; a new run with its own step count)")
     p.set_defaults(func=cmd_train_tracker)
 
     p = train.add_parser("style", help="the short-range content/style model on the cache's training windows")

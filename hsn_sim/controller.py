@@ -30,7 +30,7 @@ import numpy as np
 from hsn_sim.envs.library import CLIP_FIELDS, Clip, MotionLibrary, make_clip
 from hsn_sim.envs.track import CONTROL_HZ, TrackingEnv
 from hsn_sim.generator.hierarchical import HierarchicalGenerator
-from hsn_sim.motion import Motion
+from hsn_sim.motion import Motion, facing_directions
 from hsn_sim.sim.ik import Retargeter
 from hsn_sim.sim.model import load_humanoid
 from hsn_sim.sim.reference import ReferenceTrajectory
@@ -92,7 +92,28 @@ class ZeroPolicy:
         return np.zeros(35, dtype=np.float32)
 
 
+def scenario_goals(start_xy: np.ndarray, heading: float, seed: int) -> np.ndarray:
+    """The goals of random scenario ``seed``: 3-5 goals, each 2-6 m from the previous one, turning by at
+    most 90 degrees, from the start's position and heading (radians)."""
+    rng = np.random.default_rng(seed)
+    goals, here = [], np.asarray(start_xy, dtype=float)
+    for _ in range(int(rng.integers(3, 6))):
+        heading += rng.uniform(-np.pi / 2, np.pi / 2)
+        here = here + rng.uniform(2.0, 6.0) * np.array([np.cos(heading), np.sin(heading)])
+        goals.append(here)
+    return np.array(goals)
+
+
+def scenario_time_limit(start_xy: np.ndarray, goals: np.ndarray) -> float:
+    """Twice the path length at 1 m/s plus 5 s."""
+    path = np.linalg.norm(np.diff(np.vstack([start_xy, goals]), axis=0), axis=1).sum()
+    return float(2.0 * path + 5.0)
+
+
 class Controller:
+    """``policy``: the tracker (``act(obs)`` and ``future_frames``), or None when the caller passes each
+    step's action to :meth:`step` (training in the controller's loop, :mod:`hsn_sim.envs.control`)."""
+
     def __init__(
         self,
         generator: HierarchicalGenerator,
@@ -103,9 +124,11 @@ class Controller:
         start: Motion | None = None,
         duration: float | None = None,
         config: ControllerConfig | None = None,
+        future_frames: int | None = None,
     ):
         self.generator = generator
         self.policy = policy
+        self.future_frames = policy.future_frames if policy is not None else (future_frames or 2)
         self.style = style
         self.config = config or ControllerConfig()
         self.rng = np.random.default_rng(seed)
@@ -127,7 +150,7 @@ class Controller:
         self.log = ControllerLog()
         self.clip = self._make_clip(self.positions)
         library = MotionLibrary([self.clip])
-        self.env = TrackingEnv(library, future_frames=policy.future_frames, termination_distance=np.inf, failure_weighted=False)
+        self.env = TrackingEnv(library, future_frames=self.future_frames, termination_distance=np.inf, failure_weighted=False)
         self.frame = 0
         _ = generator.bank.entry_features  # built once, before planning is timed
         self._ensure_buffer()
@@ -164,7 +187,7 @@ class Controller:
         self.env.library.clips[0] = self.clip
 
     def _ensure_buffer(self) -> None:
-        need = self.frame + self.policy.future_frames + int(self.config.lookahead * CONTROL_HZ)
+        need = self.frame + self.future_frames + int(self.config.lookahead * CONTROL_HZ)
         while len(self.positions) < need and self.planned_goals < len(self.goals):
             began = time.perf_counter()
             goal = self.goals[self.planned_goals]
@@ -190,7 +213,7 @@ class Controller:
         self.reached = [self.reached[k] for k in done] + [None] * len(new)
         self.closest = [self.closest[k] for k in done] + [np.inf] * len(new)
         self.planned_goals = len(done)
-        self._truncate(self.frame + self.policy.future_frames + self.config.keep_after_replan)
+        self._truncate(self.frame + self.future_frames + self.config.keep_after_replan)
         self._ensure_buffer()
 
     def add_goal(self, xy) -> None:
@@ -215,15 +238,31 @@ class Controller:
     def done(self) -> bool:
         return all(t is not None for t in self.reached)
 
+    @classmethod
+    def scenario(cls, generator: HierarchicalGenerator, policy, seed: int, **kwargs) -> Controller:
+        """Random scenario ``seed`` (:func:`scenario_goals`) from the start state this seed draws, with its
+        time limit as the duration."""
+        probe = cls(generator, policy, seed=seed, **kwargs)
+        start = probe.positions[-1]
+        fx, fy = facing_directions(start[None])[0]
+        goals = scenario_goals(start[0, :2], float(np.arctan2(fy, fx)), seed)
+        limit = scenario_time_limit(start[0, :2], goals)
+        return cls(generator, policy, goals=goals, seed=seed, duration=limit, **kwargs)
+
     # --- stepping ---
-    def step(self) -> dict:
+    def step(self, action: np.ndarray | None = None) -> dict:
+        """One 30 Hz step, with the policy's action or the given one; returns whether the character fell,
+        the tracking reward and the environment's info."""
         self._ensure_buffer()
-        if self.frame + self.policy.future_frames >= len(self.clip):
+        if self.frame + self.future_frames >= len(self.clip):
             if self.planned_goals < len(self.goals):
                 self.log.underruns += 1  # planning did not keep up
             self._append(np.repeat(self.positions[-1:], self.config.hold_frames, axis=0))  # hold the last pose
-        action = self.policy.act(self.obs)
-        self.obs, _, terminated, _, info = self.env.step(action)
+        if action is None:
+            if self.policy is None:
+                raise ValueError("this controller has no policy: pass each step's action")
+            action = self.policy.act(self.obs)
+        self.obs, reward, terminated, _, info = self.env.step(action)
         self.frame = self.env.frame
         qpos = self.env.data.qpos.copy()
         self._recentre(qpos)
@@ -245,7 +284,7 @@ class Controller:
                 self.closest[k] = min(self.closest[k], dist)
                 if dist < self.config.goal_radius and all(r is not None for r in self.reached[:k]):
                     self.reached[k] = t
-        return {"fell": fell, "terminated": terminated, "time": t}
+        return {"fell": fell, "terminated": terminated, "time": t, "reward": reward, "info": info}
 
     def run(self, duration: float | None = None, stop_when_done: bool = True, stop_on_fall: bool = True, on_step=None) -> dict:
         """Step until the duration passes (or every goal is reached, or a fall without reset); returns the summary."""

@@ -1,9 +1,9 @@
 """The controller over random scenarios, headless, on one core.
 
-Scenario s (seeds 0-19 by default): 3-5 goals, each 2-6 m from the previous one, turning by at most
-90 degrees, from the start's position and heading; time limit twice the path length at 1 m/s plus
-5 s. Success: every goal reached within 0.5 m and no fall. Prints one line per scenario and the
-totals (success rate, falls, mean tracking error, real-time factor, planning latency, underruns).
+Scenario s (seeds 0-19 by default, :meth:`hsn_sim.controller.Controller.scenario`): 3-5 goals, each
+2-6 m from the previous one, turning by at most 90 degrees, from the start's position and heading;
+time limit twice the path length at 1 m/s plus 5 s. Success: every goal reached within 0.5 m and no
+fall. Prints one line per scenario and the totals (success rate, falls, mean tracking error, real-time factor, planning latency, underruns).
 
 Usage: python scripts/eval_controller.py [--policy DIR|zero] [--scenarios 20] [--json out.json]
        python scripts/eval_controller.py --benchmark   (one 60 s scenario: the real-time factor)
@@ -22,19 +22,8 @@ from hsn_sim.cli import CONTROLLER_INTERP, CONTROLLER_POLICY, demo_bank
 from hsn_sim.controller import Controller, ControllerConfig, ZeroPolicy
 from hsn_sim.generator.hierarchical import HierarchicalGenerator
 from hsn_sim.generator.interp import default_interp_model
-from hsn_sim.motion import facing_directions
 from hsn_sim.paths import cache_dir, policies_dir
 from hsn_sim.rl.policy import TrackerPolicy
-
-
-def scenario_goals(start_xy: np.ndarray, heading: float, seed: int) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    goals, here = [], np.asarray(start_xy, dtype=float)
-    for _ in range(int(rng.integers(3, 6))):
-        heading += rng.uniform(-np.pi / 2, np.pi / 2)
-        here = here + rng.uniform(2.0, 6.0) * np.array([np.cos(heading), np.sin(heading)])
-        goals.append(here)
-    return np.array(goals)
 
 
 def main() -> None:
@@ -50,25 +39,20 @@ def main() -> None:
     policy = ZeroPolicy() if args.policy == "zero" else TrackerPolicy.load(args.policy or policies_dir() / CONTROLLER_POLICY)
     rows = []
     for seed in [0] if args.benchmark else range(args.scenarios):
-        probe = Controller(generator, policy, seed=seed)  # the start state this seed draws
-        start = probe.positions[-1]
-        fx, fy = facing_directions(start[None])[0]
-        goals = scenario_goals(start[0, :2], float(np.arctan2(fy, fx)), seed)
-        if args.benchmark:  # four goals 12 m around the start keep it walking for the whole 60 s
-            goals = np.array([start[0, :2] + [12.0 * np.cos(a), 12.0 * np.sin(a)] for a in (0.0, 1.6, 3.2, 4.8)])
-            limit = 60.0
+        if args.benchmark:  # four goals 12 m around the start keep it walking for the whole 60 s, resetting falls
+            start = Controller(generator, policy, seed=seed).positions[-1, 0, :2]
+            goals = np.array([start + [12.0 * np.cos(a), 12.0 * np.sin(a)] for a in (0.0, 1.6, 3.2, 4.8)])
+            c = Controller(generator, policy, goals=goals, seed=seed, duration=60.0, config=ControllerConfig(reset_on_fall=True))
         else:
-            path = np.linalg.norm(np.diff(np.vstack([start[0, :2], goals]), axis=0), axis=1).sum()
-            limit = 2.0 * path / 1.0 + 5.0
-        config = ControllerConfig(reset_on_fall=args.benchmark)  # the benchmark runs its whole 60 s
-        c = Controller(generator, policy, goals=goals, seed=seed, duration=limit, config=config)
+            c = Controller.scenario(generator, policy, seed)
+        limit = c.duration
         s = c.run(limit, stop_when_done=not args.benchmark)
         s.pop("physics_errors")
         s["seed"], s["time_limit_s"] = seed, limit
         s["success"] = bool(s["all_goals_reached"] and s["falls"] == 0)
         rows.append(s)
         print(
-            f"seed {seed:2d}: {sum(g['reached'] for g in s['goals'])}/{len(goals)} goals, falls {s['falls']}, "
+            f"seed {seed:2d}: {sum(g['reached'] for g in s['goals'])}/{len(s['goals'])} goals, falls {s['falls']}, "
             f"error {s['mean_body_error_m'] or 0:.3f} m, rtf {s['real_time_factor']:.1f}, plan max {s['planning_ms']['max']:.0f} ms",
             flush=True,
         )

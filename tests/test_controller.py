@@ -6,10 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hsn_sim.controller import Controller, ControllerConfig, ZeroPolicy
+from hsn_sim.controller import Controller, ControllerConfig, ZeroPolicy, scenario_goals, scenario_time_limit
 from hsn_sim.generator.hierarchical import HierarchicalGenerator
 from hsn_sim.generator.interp import InterpConfig, InterpModel, Interpolator
 from hsn_sim.generator.search import MemoryBank, packaged_bank
+from hsn_sim.motion import facing_directions
 
 
 @pytest.fixture(scope="module")
@@ -78,3 +79,46 @@ def test_packaged_bank_needs_no_dataset():
         turns.append(np.arctan2(f[-1, 1], f[-1, 0]) - np.arctan2(f[0, 1], f[0, 0]))
     turns = np.angle(np.exp(1j * np.array(turns)))
     assert turns.min() < -0.3 and turns.max() > 0.3
+
+
+def test_scenarios_follow_their_rules():
+    assert scenario_time_limit(np.zeros(2), np.array([[3.0, 0.0], [3.0, 4.0]])) == pytest.approx(2 * 7.0 + 5.0)
+    counts = set()
+    for seed in range(50):
+        heading = 0.3 * seed
+        goals = scenario_goals(np.array([1.0, -2.0]), heading, seed)
+        counts.add(len(goals))
+        steps = np.diff(np.vstack([[1.0, -2.0], goals]), axis=0)
+        legs = np.linalg.norm(steps, axis=1)
+        assert np.all((legs >= 2.0) & (legs <= 6.0))
+        headings = np.concatenate([[heading], np.arctan2(steps[:, 1], steps[:, 0])])
+        turns = np.angle(np.exp(1j * np.diff(headings)))
+        assert np.all(np.abs(turns) <= np.pi / 2 + 1e-9)
+        np.testing.assert_array_equal(goals, scenario_goals(np.array([1.0, -2.0]), heading, seed))
+    assert counts == {3, 4, 5}
+
+
+def test_a_given_action_drives_the_same_loop(generator):
+    goals = [[2.5, 0.0]]
+    with_policy = Controller(generator, ZeroPolicy(), goals=goals, seed=3)
+    without = Controller(generator, None, goals=goals, seed=3)
+    for _ in range(40):
+        a = with_policy.step()
+        b = without.step(np.zeros(35))
+        assert a["reward"] == b["reward"]
+    np.testing.assert_array_equal(with_policy.log.qpos, without.log.qpos)
+    with pytest.raises(ValueError, match="no policy: pass each step's action"):
+        without.step()
+
+
+def test_a_scenario_is_drawn_from_its_start_and_faces_its_first_goal(generator):
+    c = Controller.scenario(generator, ZeroPolicy(), seed=4)
+    probe = Controller(generator, ZeroPolicy(), seed=4)  # the same seed draws the same start window
+    start = probe.positions[-1]
+    fx, fy = facing_directions(start[None])[0]
+    goals = scenario_goals(start[0, :2], float(np.arctan2(fy, fx)), 4)
+    np.testing.assert_array_equal(c.goals, goals)
+    assert c.duration == pytest.approx(scenario_time_limit(start[0, :2], goals))
+    fx, fy = facing_directions(c.positions[1][None])[0]
+    to_goal = goals[0] - c.positions[1, 0, :2]
+    assert np.degrees(abs(np.angle(complex(fx, fy) / complex(*to_goal)))) < 10.0

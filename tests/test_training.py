@@ -104,3 +104,32 @@ def test_mismatched_policy_is_refused(tiny_run, tmp_path):
     (folder / "model.zip").write_bytes(b"garbage")
     with pytest.raises(ValueError, match="cannot load the policy files"):
         TrackerPolicy.load(folder)
+
+
+def test_fine_tuning_in_the_controller_loop(tiny_run, imported, tmp_path):
+    from stable_baselines3 import PPO
+
+    _, config, run = tiny_run
+    start = export_policy(run / "Track-v0.zip", run / "vecnormalize.pkl", tmp_path / "start", {"future_frames": 2, "termination_distance": 0.3})
+    with open(start / "vecnormalize.pkl", "rb") as f:
+        count_before = pickle.load(f).obs_rms.count
+    tuned = TrackerConfig(
+        **{
+            **config.__dict__,
+            "log_folder": str(tmp_path / "runs"),
+            "timesteps": 512,
+            "checkpoint_every": 512,
+            "controller_envs": 1,
+            "controller_cache": str(imported[0]),
+            "init_from": str(start),
+        }
+    )
+    new_run = train_tracker(tuned, progress_bar=False)
+    model = PPO.load(new_run / "Track-v0.zip")
+    assert model.num_timesteps == 512  # its own step count, not the start's
+    with open(new_run / "vecnormalize.pkl", "rb") as f:
+        # statistics go on from the start's: 512 steps' observations and each env's first one
+        assert pickle.load(f).obs_rms.count == pytest.approx(count_before + 512 + tuned.n_envs)
+    assert len(np.load(new_run / "evaluations.npz")["timesteps"]) == 1  # evaluated in the controller's loop
+    with pytest.raises(ValueError, match="controller_envs must be between 0 and n_envs=2"):
+        TrackerConfig(**{**tuned.__dict__, "controller_envs": 3})

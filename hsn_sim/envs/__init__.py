@@ -1,4 +1,5 @@
-"""Gymnasium environments: ``hsn_sim/Track-v0`` (see :mod:`hsn_sim.envs.track`)."""
+"""Gymnasium environments: ``hsn_sim/Track-v0`` (:mod:`hsn_sim.envs.track`) and ``hsn_sim/ControlTrack-v0``
+(:mod:`hsn_sim.envs.control`)."""
 
 import gymnasium
 
@@ -8,3 +9,6 @@ if "hsn_sim/Track-v0" not in gymnasium.registry:
     gymnasium.register(
         id="hsn_sim/Track-v0", entry_point="hsn_sim.envs.track:TrackingEnv", max_episode_steps=30 * EPISODE_SECONDS
     )
+
+if "hsn_sim/ControlTrack-v0" not in gymnasium.registry:  # episodes end with the scenario's own time limit
+    gymnasium.register(id="hsn_sim/ControlTrack-v0", entry_point="hsn_sim.envs.control:ControllerLoopEnv")

@@ -71,6 +71,11 @@ class RewardConfig:
     names: tuple[str, ...] = ("pose", "velocity", "end_effector", "root", "com")
 
 
+def observation_size(future_frames: int, phase_obs: bool = False) -> int:
+    """The observation's length (the table in this module's docstring)."""
+    return 1 + 60 + 126 + 63 + 63 + 315 * future_frames + (1 if phase_obs else 0)
+
+
 def _squared(x: np.ndarray) -> float:
     """Sum of squares (a dot product: np.sum's overhead dominates on arrays this small)."""
     flat = x.ravel()
@@ -138,8 +143,7 @@ class TrackingEnv(gym.Env):
 
         nu = self.model.nu
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(nu,), dtype=np.float32)
-        size = 1 + 60 + 126 + 63 + 63 + 315 * future_frames + (1 if phase_obs else 0)
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float32)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(observation_size(future_frames, phase_obs),), dtype=np.float32)
         self.clip_index, self.frame = 0, 0
         self._renderer = None
         self._viewer = None

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hsn_sim.envs.track import OBS_LAYOUT_VERSION
+from hsn_sim.envs.track import OBS_LAYOUT_VERSION, observation_size
 from hsn_sim.sim.model import load_humanoid
 
 ENV_ID = "hsn_sim/Track-v0"
@@ -40,10 +40,6 @@ def package_versions() -> dict:
         "numpy": np.__version__,
         "python": platform.python_version(),
     }
-
-
-def observation_size(future_frames: int, phase_obs: bool = False) -> int:
-    return 1 + 60 + 126 + 63 + 63 + 315 * future_frames + (1 if phase_obs else 0)
 
 
 @dataclass

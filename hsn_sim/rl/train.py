@@ -9,6 +9,10 @@ Run folders follow rl-zoo3's layout, ``<log_folder>/ppo/Track-v0_<N>/``:
 
 ``--resume RUN`` continues the newest checkpoint of a run exactly: its step counter, its
 learning-rate schedule (progress = steps / total steps) and its normalisation statistics.
+``--init-from POLICY`` starts a new run from an exported policy's weights and statistics
+(fine-tuning). ``--controller-envs N`` makes N of the environments ``hsn_sim/ControlTrack-v0``
+(the controller's own loop, :mod:`hsn_sim.envs.control`, with the memory bank of the dataset
+cache); the evaluation then runs there too.
 Training uses one torch thread and a DummyVecEnv: on a small CPU machine a SubprocVecEnv's
 pipe round trips cost more than they save.
 """
@@ -33,6 +37,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 from hsn_sim.envs.library import MotionLibrary
 
 ENV_ID = "hsn_sim/Track-v0"
+CONTROLLER_ENV_ID = "hsn_sim/ControlTrack-v0"
 RUN_PREFIX = "Track-v0"
 
 
@@ -57,10 +62,18 @@ class TrackerConfig:
     future_frames: int = 2
     termination_distance: float = 0.3
     phase_obs: bool = False  # DeepMimic's one-clip mode: the clip's phase in the observation
+    controller_envs: int = 0  # how many of the n_envs run the controller's loop (ControlTrack-v0)
+    controller_cache: str | None = None  # dataset cache whose training-split walks make their memory bank
+    controller_termination: float = 0.5  # m of mean body error that ends a ControlTrack-v0 episode
+    init_from: str | None = None  # exported policy folder a new run starts from
     checkpoint_every: int = 100_000
     eval_every: int = 50_000
     eval_episodes: int = 10
     device: str = "cpu"
+
+    def __post_init__(self):
+        if not 0 <= self.controller_envs <= self.n_envs:
+            raise ValueError(f"controller_envs must be between 0 and n_envs={self.n_envs}, got {self.controller_envs}")
 
 
 def learning_rate_schedule(config: TrackerConfig):
@@ -84,8 +97,49 @@ def make_env(library: MotionLibrary, config: TrackerConfig, seed: int):
     return thunk
 
 
-def make_vec_env(library: MotionLibrary, config: TrackerConfig, seed: int, n: int):
-    return DummyVecEnv([make_env(library, config, seed + k) for k in range(n)])
+def make_controller_env(generator, config: TrackerConfig, seed: int):
+    def thunk():
+        env = gym.make(
+            CONTROLLER_ENV_ID,
+            generator=generator,
+            future_frames=config.future_frames,
+            termination_distance=config.controller_termination,
+        )
+        env = Monitor(env, info_keywords=("fell", "goals_reached"))
+        env.reset(seed=seed)
+        return env
+
+    return thunk
+
+
+def controller_generator(config: TrackerConfig):
+    """The controller's generator (its memory bank and transition model), shared by the loop environments."""
+    from hsn_sim.cli import CONTROLLER_INTERP, demo_bank
+    from hsn_sim.generator.hierarchical import HierarchicalGenerator
+    from hsn_sim.generator.interp import default_interp_model
+    from hsn_sim.paths import cache_dir
+
+    cache = Path(config.controller_cache) if config.controller_cache else cache_dir()
+    return HierarchicalGenerator(demo_bank(cache), default_interp_model(CONTROLLER_INTERP))
+
+
+def make_vec_env(library: MotionLibrary, config: TrackerConfig, seed: int, n: int, controller_envs: int = 0, generator=None):
+    """n environments, the last ``controller_envs`` of them in the controller's loop."""
+    thunks = [
+        make_controller_env(generator, config, seed + k) if k >= n - controller_envs else make_env(library, config, seed + k)
+        for k in range(n)
+    ]
+    return DummyVecEnv(thunks)
+
+
+def check_compatible(policy_folder: str, config: TrackerConfig) -> None:
+    """A policy to fine-tune must observe what this run's environments give it (and suit this installation)."""
+    from hsn_sim.rl.policy import TrackerPolicy
+
+    meta = TrackerPolicy.load(policy_folder).meta
+    for key in ("future_frames", "phase_obs"):
+        if meta.get(key, False) != getattr(config, key):
+            raise ValueError(f"{policy_folder}: trained with {key}={meta.get(key)}, this run has {getattr(config, key)}")
 
 
 def next_run_folder(log_folder: Path) -> Path:
@@ -124,10 +178,15 @@ def train_tracker(
         (run / "config.yml").write_text(yaml.safe_dump(asdict(config), sort_keys=False))
     library = MotionLibrary.load(config.motions)
     eval_library = MotionLibrary.load(config.eval_motions) if config.eval_motions else library
-    envs = make_vec_env(library, config, config.seed, config.n_envs)
-    eval_env = make_vec_env(eval_library, config, config.seed + 1000, 1)
-    if resume:
-        model_path, stats_path, _ = latest_checkpoint(run)
+    generator = controller_generator(config) if config.controller_envs else None
+    envs = make_vec_env(library, config, config.seed, config.n_envs, config.controller_envs, generator)
+    eval_env = make_vec_env(eval_library, config, config.seed + 1000, 1, min(config.controller_envs, 1), generator)
+    if resume or config.init_from:
+        if resume:
+            model_path, stats_path, _ = latest_checkpoint(run)
+        else:
+            model_path, stats_path = Path(config.init_from) / "model.zip", Path(config.init_from) / "vecnormalize.pkl"
+            check_compatible(config.init_from, config)
         envs = VecNormalize.load(str(stats_path), envs)
         envs.training = True
         # hyperparameters come from config.yml, so a run can also be continued with changed ones
@@ -138,6 +197,9 @@ def train_tracker(
             device=config.device,
             custom_objects={"learning_rate": schedule, "lr_schedule": schedule, "target_kl": config.target_kl},
         )
+        if not resume:  # a new run from another's weights counts its own steps
+            model.num_timesteps = 0
+            model.tensorboard_log = str(run / "tensorboard")
     else:
         envs = VecNormalize(envs, norm_obs=True, norm_reward=False, gamma=config.gamma)
         model = PPO(

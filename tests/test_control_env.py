@@ -1,0 +1,58 @@
+"""hsn_sim/ControlTrack-v0: the tracking environment inside the controller's loop."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from hsn_sim.controller import Controller
+from hsn_sim.envs.control import MIN_SCENARIO_SEED, ControllerLoopEnv
+from hsn_sim.envs.track import observation_size
+from hsn_sim.generator.hierarchical import HierarchicalGenerator
+from hsn_sim.generator.interp import InterpConfig, InterpModel, Interpolator
+from hsn_sim.generator.search import MemoryBank
+
+
+@pytest.fixture(scope="module")
+def generator(dataset):
+    bank = MemoryBank.from_dataset(dataset, "train", contents=["walk"])
+    return HierarchicalGenerator(bank, InterpModel(Interpolator(InterpConfig())))
+
+
+def test_an_episode_is_the_controllers_scenario(generator):
+    env = gym.make("hsn_sim/ControlTrack-v0", generator=generator)
+    obs, info = env.reset(seed=0, options={"scenario": 7})
+    assert obs.shape == (observation_size(2),) and env.observation_space.contains(obs)
+    reference = Controller.scenario(generator, None, 7)
+    np.testing.assert_array_equal(env.unwrapped.controller.goals, reference.goals)
+    # the same zero actions give the same simulation as the controller driven directly
+    for _ in range(20):
+        obs, reward, terminated, truncated, info = env.step(np.zeros(35, np.float32))
+        expected = reference.step(np.zeros(35))
+        assert reward == expected["reward"]
+        if terminated or truncated:
+            break
+    np.testing.assert_array_equal(env.unwrapped.controller.log.qpos[-1], reference.log.qpos[-1])
+    assert {"goals_reached", "fell", "body_error"} <= set(info)
+
+
+def test_random_scenarios_avoid_the_evaluation_seeds(generator):
+    env = ControllerLoopEnv(generator)
+    seeds = {env.reset(seed=s)[1]["scenario"] for s in range(5)}
+    assert len(seeds) == 5 and min(seeds) >= MIN_SCENARIO_SEED
+
+
+def test_episodes_end_on_drift_and_at_the_time_limit(generator):
+    env = ControllerLoopEnv(generator, termination_distance=0.0)  # any error ends it
+    env.reset(seed=1)
+    _, _, terminated, truncated, info = env.step(np.zeros(35))
+    assert terminated and not truncated and info["body_error"] > 0.0
+    env = ControllerLoopEnv(generator, termination_distance=np.inf)
+    env.reset(seed=1)
+    assert env.steps_left == round(env.controller.duration * 30)
+    env.steps_left = 1
+    _, _, terminated, truncated, _ = env.step(np.zeros(35))
+    assert truncated != terminated  # the time limit truncates, unless it fell on that very step
+    with pytest.raises(RuntimeError, match="reset"):
+        ControllerLoopEnv(generator).step(np.zeros(35))
