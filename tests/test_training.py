@@ -110,7 +110,9 @@ def test_fine_tuning_in_the_controller_loop(tiny_run, imported, tmp_path):
     from stable_baselines3 import PPO
 
     _, config, run = tiny_run
-    start = export_policy(run / "Track-v0.zip", run / "vecnormalize.pkl", tmp_path / "start", {"future_frames": 2, "termination_distance": 0.3})
+    start = export_policy(
+        run / "Track-v0.zip", run / "vecnormalize.pkl", tmp_path / "start", {"future_frames": 2, "termination_distance": 0.3}
+    )
     with open(start / "vecnormalize.pkl", "rb") as f:
         count_before = pickle.load(f).obs_rms.count
     tuned = TrackerConfig(

@@ -143,7 +143,9 @@ class TrackingEnv(gym.Env):
 
         nu = self.model.nu
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(nu,), dtype=np.float32)
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(observation_size(future_frames, phase_obs),), dtype=np.float32)
+        self.observation_space = gym.spaces.Box(
+            -np.inf, np.inf, shape=(observation_size(future_frames, phase_obs),), dtype=np.float32
+        )
         self.clip_index, self.frame = 0, 0
         self._renderer = None
         self._viewer = None
