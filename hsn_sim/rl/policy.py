@@ -108,6 +108,7 @@ def export_policy(model_zip: Path, stats: Path, out: Path, config: dict, extra: 
         "future_frames": config["future_frames"],
         "phase_obs": bool(config.get("phase_obs", False)),
         "termination_distance": config["termination_distance"],
+        "controller_loop_envs": int(config.get("controller_envs", 0)),  # of its training envs, in hsn_sim/ControlTrack-v0
         "humanoid_sha256": load_humanoid().xml_sha256,
         "packages": package_versions(),
         **(extra or {}),
