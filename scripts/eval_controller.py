@@ -5,7 +5,7 @@ Scenario s (seeds 0-19 by default, :meth:`hsn_sim.controller.Controller.scenario
 time limit twice the path length at 1 m/s plus 5 s. Success: every goal reached within 0.5 m and no
 fall. Prints one line per scenario and the totals (success rate, falls, mean tracking error, real-time factor, planning latency, underruns).
 
-Usage: python scripts/eval_controller.py [--policy DIR|zero] [--scenarios 20] [--json out.json]
+Usage: python scripts/eval_controller.py [--policy DIR|zero] [--scenarios 20] [--first-seed 0] [--json out.json]
        python scripts/eval_controller.py --benchmark   (one 60 s scenario: the real-time factor)
 """
 
@@ -30,6 +30,9 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--policy", help=f"tracker policy folder (default: policies/{CONTROLLER_POLICY}) or 'zero'")
     parser.add_argument("--scenarios", type=int, default=20)
+    parser.add_argument(
+        "--first-seed", type=int, default=0, help="seeds FIRST ... FIRST+SCENARIOS-1 (choose checkpoints on others than 0-19)"
+    )
     parser.add_argument("--benchmark", action="store_true", help="one 60 s scenario for the real-time factor")
     parser.add_argument("--cache", default=str(cache_dir()))
     parser.add_argument("--json")
@@ -38,7 +41,7 @@ def main() -> None:
     generator = HierarchicalGenerator(demo_bank(Path(args.cache)), default_interp_model(CONTROLLER_INTERP))
     policy = ZeroPolicy() if args.policy == "zero" else TrackerPolicy.load(args.policy or policies_dir() / CONTROLLER_POLICY)
     rows = []
-    for seed in [0] if args.benchmark else range(args.scenarios):
+    for seed in [0] if args.benchmark else range(args.first_seed, args.first_seed + args.scenarios):
         if args.benchmark:  # four goals 12 m around the start keep it walking for the whole 60 s, resetting falls
             start = Controller(generator, policy, seed=seed).positions[-1, 0, :2]
             goals = np.array([start + [12.0 * np.cos(a), 12.0 * np.sin(a)] for a in (0.0, 1.6, 3.2, 4.8)])
