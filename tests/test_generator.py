@@ -194,19 +194,37 @@ def test_foot_locking_holds_a_sliding_planted_foot(dataset):
     np.testing.assert_allclose(out[:, list(LEGS["right"])], positions[:, list(LEGS["right"])], atol=1e-9)
 
 
-def test_goal_mode_transition_covers_the_gap_at_the_mean_of_its_end_speeds(bank):
-    """A transition of N frames spans N - 1 intervals; its root should leave at the speed the motion before
-    ends with and arrive at the speed the next window begins with, so the gap is their mean times the span."""
+def test_goal_mode_windows_begin_where_the_motion_ends(bank):
+    """Motion matching: after motion, a window is chosen to begin the way the motion ends, its frame 0 is put
+    where the motion ends, and it plays from frame N - 1, so the N-frame transition stands in for its first
+    N - 1 intervals instead of inserting time between two matching poses."""
     from hsn_sim.generator.hierarchical import HierarchicalGenerator
 
     gen = HierarchicalGenerator(bank, InterpModel(Interpolator(InterpConfig(frames=10))))
     before = bank.motion(5).slice(0, 2).positions
     placements = gen.plan(before, np.array([[8.0, 0.0], [8.0, 8.0]]), np.random.default_rng(2), goal_mode=True)
     previous = before
-    for p in placements[:2]:  # far from the goals (a gap is at most half the distance left)
-        placed = bank.placed(p).positions
-        v_before = np.linalg.norm(previous[-1, 0, :2] - previous[-2, 0, :2]) * 30
-        v_after = np.linalg.norm(placed[1, 0, :2] - placed[0, 0, :2]) * 30
-        gap = np.linalg.norm(placed[0, 0, :2] - previous[-1, 0, :2])
-        assert gap == pytest.approx(0.5 * (v_before + v_after) * 9 / 30, rel=1e-6)
-        previous = placed[: p.frames]
+    for p in placements:
+        assert p.first == 9
+        window = bank.motion(p.index).slice(0, p.frames).transformed(p.yaw, p.translation).positions
+        np.testing.assert_allclose(window[0, 0, :2], previous[-1, 0, :2], atol=1e-9)
+        np.testing.assert_array_equal(bank.placed(p).positions, window[9:])
+        previous = bank.placed(p).positions
+    with pytest.raises(ValueError, match="first frame 29 leaves fewer than 2 of its 30 frames"):
+        bank.place(p.index, np.zeros(2), 0.0, 0.1, first=29)
+
+
+def test_goal_mode_from_rest_covers_the_gap_at_the_mean_of_its_end_speeds(bank):
+    """From a single pose (at rest) there is nothing to match: the window plays from its frame 0, and the
+    transition's root should leave at rest and arrive at the speed the window begins with, so the gap is
+    their mean times the span of N - 1 intervals."""
+    from hsn_sim.generator.hierarchical import HierarchicalGenerator
+
+    gen = HierarchicalGenerator(bank, InterpModel(Interpolator(InterpConfig(frames=10))))
+    before = bank.motion(5).slice(0, 1).positions
+    p = gen.plan(before, np.array([[8.0, 0.0]]), np.random.default_rng(2), goal_mode=True)[0]
+    assert p.first == 0
+    placed = bank.placed(p).positions
+    v_after = np.linalg.norm(placed[1, 0, :2] - placed[0, 0, :2]) * 30
+    gap = np.linalg.norm(placed[0, 0, :2] - before[-1, 0, :2])
+    assert gap == pytest.approx(0.5 * (0.0 + v_after) * 9 / 30, rel=1e-6)

@@ -18,6 +18,14 @@ towards the goal (``MemoryBank.query_turn``) and start it facing within 30 degre
 motion before it ends facing: transitions that turn a lot are where the interpolator is weakest
 (its feet sink through the floor, see the model card) and where a tracker falls. A window that
 misses its goal by more than 0.3 m is followed by one that turns to the goal in full.
+
+Goal mode after motion is motion matching: the window is chosen to begin the way the motion ends
+(pose and joint velocities), so its frame 0 is put where the motion ends and it is played from
+frame N - 1; the transition stands in for the window's own first N - 1 intervals. (Starting the
+window at frame 0 would ask the interpolator for N - 2 frames between two nearly identical
+states: the swinging foot stops and restarts, and the reference jerks at both seams; with this,
+a tracker fails fewer scenarios, see the controller's model card.) From a single pose the window
+plays from frame 0 after a transition that covers the gap at the mean of its end speeds.
 """
 
 from __future__ import annotations
@@ -109,14 +117,17 @@ class HierarchicalGenerator:
                     turn = np.clip(np.angle(np.exp(1j * (heading - facing))), -limit / 2, limit / 2)
                     across = facing + float(turn)
                 span = (n - 1) / fps  # a transition's N frames span N - 1 intervals
-                window_start, heading_on, distance = _window_start(here, across, goal, speed * span, heading)
+                # goal mode after motion: motion matching, the window begins as the motion ends (see the docstring)
+                lead = goal_mode and len(previous) > 1
+                window_start, heading_on, distance = _window_start(here, across, goal, 0.0 if lead else speed * span, heading)
                 if goal_mode:  # a window that bends towards the goal, started facing the way the motion faces
-                    entry = entry_feature(previous) if len(previous) > 1 else None
+                    entry = entry_feature(previous) if lead else None
                     index = self.bank.query_turn(distance, float(np.angle(np.exp(1j * (heading_on - facing)))), rng, entry)
-                    # the transition covers its gap at the mean of the speeds it leaves and arrives at
-                    gap = 0.5 * (speed + self.bank.entry_speed(index)) * span
-                    window_start, heading_on, distance = _window_start(here, across, goal, gap, heading)
-                    p = self.bank.place(index, window_start, heading_on, distance, facing=facing, max_turn=limit)
+                    if not lead:  # from rest: the transition covers its gap at the mean of the speeds it leaves and arrives at
+                        gap = 0.5 * (speed + self.bank.entry_speed(index)) * span
+                        window_start, heading_on, distance = _window_start(here, across, goal, gap, heading)
+                    first = n - 1 if lead else 0
+                    p = self.bank.place(index, window_start, heading_on, distance, facing=facing, max_turn=limit, first=first)
                 else:  # the paper's search: distance only, the window rotated to the segment's direction
                     p = self.bank.place(self.bank.query(distance, rng), window_start, heading_on, distance)
                 placements.append(p)
@@ -170,7 +181,7 @@ class HierarchicalGenerator:
         style_source = self._style_source(style, rng)
         pieces = []
         for p in placements:
-            window = self.bank.motion(p.index).slice(0, p.frames)
+            window = self.bank.motion(p.index).slice(p.first, p.frames)
             if style_source is not None:
                 window = self.style_model.transfer(window, style_source, seed=int(rng.integers(2**31)))
             pieces.append(window.transformed(p.yaw, p.translation).positions)
@@ -190,7 +201,8 @@ class HierarchicalGenerator:
             "generated": "hierarchical",
             "seed": seed,
             "windows": [self.bank.dataset.window_id(self.bank.windows[p.index]) for p in placements],
-            "window_frames": [p.frames for p in placements],
+            "window_frames": [p.frames - p.first for p in placements],
+            "window_first_frames": [p.first for p in placements],
             "goals": np.asarray(goals).tolist(),
             "style": style if isinstance(style, str) or style is None else str(style.provenance.get("source", "motion")),
             "transition_frames": self.interp.frames,

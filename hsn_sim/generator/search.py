@@ -36,7 +36,8 @@ class Placement:
     yaw: float
     translation: np.ndarray
     target_distance: float
-    frames: int  # the window's first ``frames`` frames are used
+    frames: int  # the window's frames before ``frames`` are used ...
+    first: int = 0  # ... from this one on (goal mode: the transition before it stands in for frames 1 ... first - 1)
 
 
 class MemoryBank:
@@ -96,7 +97,7 @@ class MemoryBank:
         return self.dataset.window_motion(self.windows[index])
 
     def placed(self, p: Placement) -> Motion:
-        return self.motion(p.index).slice(0, p.frames).transformed(p.yaw, p.translation)
+        return self.motion(p.index).slice(p.first, p.frames).transformed(p.yaw, p.translation)
 
     def query(self, d: float, rng: np.random.Generator) -> int:
         """A random window with d - sigma < distance < d (the nearest one if none is in that band)."""
@@ -140,11 +141,13 @@ class MemoryBank:
         min_frames: int = 30,
         facing: float | None = None,
         max_turn: float = np.pi,
+        first: int = 0,
     ) -> Placement:
         """Window ``index`` rotated so that its displacement points along ``heading``, starting at ``start_xy``.
         A window that goes farther than ``target`` (+ sigma) is cut where its root has covered ``target``.
         With ``facing``, the rotation is kept within ``max_turn`` of it, so that the window starts facing
-        no more than ``max_turn`` away from where the motion before it ends facing."""
+        no more than ``max_turn`` away from where the motion before it ends facing. ``first``: the frame it
+        is played from (its frame 0 still stands at ``start_xy``)."""
         motion = self.motion(index)
         root = motion.root_positions[:, :2]
         covered = np.linalg.norm(root - root[0], axis=1)
@@ -156,8 +159,10 @@ class MemoryBank:
         yaw = float(heading - np.arctan2(disp[1], disp[0])) if np.linalg.norm(disp) > 1e-3 else float(heading)
         if facing is not None:
             yaw = facing + float(np.clip(np.angle(np.exp(1j * (yaw - facing))), -max_turn, max_turn))
-        first = rotation_z(yaw) @ motion.root_positions[0]
-        return Placement(index, yaw, np.array([start_xy[0] - first[0], start_xy[1] - first[1], 0.0]), target, frames)
+        if not 0 <= first < frames - 1:
+            raise ValueError(f"window {index}: first frame {first} leaves fewer than 2 of its {frames} frames")
+        root0 = rotation_z(yaw) @ motion.root_positions[0]
+        return Placement(index, yaw, np.array([start_xy[0] - root0[0], start_xy[1] - root0[1], 0.0]), target, frames, first)
 
     def style_windows(self, style: str) -> np.ndarray:
         return np.array([i for i, w in enumerate(self.windows) if self.dataset.clips[w.clip].style == style], dtype=int)
