@@ -228,11 +228,13 @@ class Controller:
         size = np.linalg.norm(drift)
         if size <= self.config.recentre_dead_zone:
             return
-        shift = self.config.recentre_rate * drift * (1.0 - self.config.recentre_dead_zone / size)
+        sx, sy = self.config.recentre_rate * drift * (1.0 - self.config.recentre_dead_zone / size)
         ahead = slice(self.frame + 1, None)
-        self.clip.qpos[ahead, :2] += shift
-        self.clip.body_pos[ahead, :, :2] += shift
-        self.positions[ahead, :, :2] += shift
+        # one scalar per axis: numpy adds a length-2 vector over a strided last axis several times slower
+        for axis, shift in ((0, sx), (1, sy)):
+            self.clip.qpos[ahead, axis] += shift
+            self.clip.body_pos[ahead, :, axis] += shift
+            self.positions[ahead, :, axis] += shift
 
     @property
     def done(self) -> bool:
