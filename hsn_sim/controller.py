@@ -6,6 +6,8 @@ Each 30 Hz step the controller
    of reference are left and goals remain, the hierarchical generator plans towards the next goal
    from the reference's current state (its last two frames), the plan is retargeted onto the
    humanoid by IK and appended (its first frame is the state it started from, so it is dropped);
+   a goal farther than ``PLAN_REACH`` is planned towards in legs of that length, so that no plan
+   takes longer than a few windows' worth of generation and IK;
 2. builds the tracker's observation from the simulation and the buffer, asks the policy for an
    action and advances the physics by one control step (8 steps of 1/240 s) through
    :class:`hsn_sim.envs.track.TrackingEnv`.
@@ -36,6 +38,7 @@ from hsn_sim.sim.model import load_humanoid
 from hsn_sim.sim.reference import ReferenceTrajectory
 
 MAX_GOAL_DISTANCE = 50.0  # m
+PLAN_REACH = 6.0  # m: a farther goal is planned towards in legs of this length (bounds a plan's latency)
 REACH_SPEED = 1.5  # m/s: a brisk walk, the pace a goal list must be reachable at within the duration
 
 
@@ -191,15 +194,18 @@ class Controller:
         while len(self.positions) < need and self.planned_goals < len(self.goals):
             began = time.perf_counter()
             goal = self.goals[self.planned_goals]
+            leg = goal - self.positions[-1, 0, :2]
+            length = float(np.linalg.norm(leg))
+            last_leg = length <= PLAN_REACH
             plan = self.generator.generate(
                 start=Motion(self.positions[-2:], CONTROL_HZ),
-                goals=[goal],
+                goals=[goal if last_leg else self.positions[-1, 0, :2] + leg * (PLAN_REACH / length)],
                 style=self.style,
                 seed=int(self.rng.integers(2**31)),
             )
             self._append(plan.positions[1:])  # its first frame is the state it started from
             self.log.plan_seconds.append(time.perf_counter() - began)
-            self.planned_goals += 1
+            self.planned_goals += last_leg
             if self.planned_goals == len(self.goals):
                 self._append(np.repeat(self.positions[-1:], self.config.hold_frames, axis=0))
 

@@ -122,3 +122,14 @@ def test_a_scenario_is_drawn_from_its_start_and_faces_its_first_goal(generator):
     fx, fy = facing_directions(c.positions[1][None])[0]
     to_goal = goals[0] - c.positions[1, 0, :2]
     assert np.degrees(abs(np.angle(complex(fx, fy) / complex(*to_goal)))) < 10.0
+
+
+def test_a_far_goal_is_planned_in_legs(generator):
+    from hsn_sim.controller import PLAN_REACH
+
+    goal = np.array([2.5 * PLAN_REACH, 0.0])
+    c = Controller(generator, ZeroPolicy(), goals=[goal], seed=0, config=ControllerConfig(recentre_rate=0.0))
+    while c.planned_goals < 1:
+        c.step()
+    assert len(c.log.plan_seconds) >= 3  # 15 m in legs of at most 6 m
+    assert np.linalg.norm(c.positions[:, 0, :2] - goal, axis=1).min() < 0.5
