@@ -10,7 +10,8 @@
 - controller: the real-time factor of the whole loop over a 60 s scenario.
 
 This machine is noisy: read ratios, which are measured side by side. Another training process on the
-machine halves some figures; the JSON records the load average at the start.
+machine halves some figures; the JSON records the load average at the start of the run and of each
+benchmark. With --only, the named entries of an existing JSON are re-measured and the others kept.
 
 Usage: python scripts/bench.py [--json docs/bench.json] [--ik-clips 300] [--only import,ik,...]
 """
@@ -92,9 +93,13 @@ def main() -> None:
     parser.add_argument("--json", default="docs/bench.json")
     parser.add_argument("--ik-clips", type=int, default=300)
     parser.add_argument("--library", help="motion library for the env benchmark (default: its own)")
-    parser.add_argument("--only", help="comma-separated: import, ik, generation, env, controller")
+    parser.add_argument(
+        "--only", help="comma-separated: import, ik, generation, env, controller (updates those entries of an existing JSON)"
+    )
     args = parser.parse_args()
     figures: dict = {"load_average_at_start": os.getloadavg()[0], "cpus": os.cpu_count()}
+    if args.only and Path(args.json).is_file():
+        figures = {**json.loads(Path(args.json).read_text()), "cpus": os.cpu_count()}
     table: list[tuple[str, str]] = []
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
@@ -102,11 +107,12 @@ def main() -> None:
             if args.only and name not in args.only.split(","):
                 continue
             print(f"running {name} ...", flush=True)
+            load = os.getloadavg()[0]
             code, seconds, peak = run(cmd)
             if code:
                 raise SystemExit(f"benchmark {name} failed (exit status {code}): {' '.join(cmd)}")
             result = json.loads((out / f"{name}.json").read_text())
-            figures[name] = {"figures": result, "wall_seconds": seconds, "peak_memory_mb": peak}
+            figures[name] = {"figures": result, "wall_seconds": seconds, "peak_memory_mb": peak, "load_average_at_start": load}
             table += summary(name, result) + [(f"{name}: peak memory (MB)", f"{peak:.0f}")]
     width = max(len(k) for k, _ in table)
     for k, v in table:
