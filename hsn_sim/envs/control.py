@@ -4,9 +4,9 @@ Each episode is a random scenario of :meth:`hsn_sim.controller.Controller.scenar
 2-6 m apart, turns up to 90 degrees), and the reference the policy tracks is the controller's
 live buffer: planned by the hierarchical generator while the character walks, with the
 transitions between memory-bank windows, the replanning and the recentring exactly as the
-controller makes them. Training here teaches a tracker what tracking whole clips never shows it:
-the switch from one clip to the next, as the controller really produces it (DReCon, Bergamin et
-al. 2019, trains its policy on the reference its motion matcher makes live, for the same reason).
+controller makes them. Here a tracker can learn what tracking whole clips never shows it: the
+switch from one clip to the next, as the controller really produces it (DReCon, Bergamin et al.
+2019, trains its policy on the reference its motion matcher makes live, for the same reason).
 
 Observation, action and reward are Track-v0's (the same policy runs in both). ``terminated``: a
 fall, a physics error, or the mean body error beyond ``termination_distance`` (0.5 m: wider than
