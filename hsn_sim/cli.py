@@ -394,7 +394,7 @@ DEFAULT_GOALS = [(3.0, 0.0), (5.0, 3.0), (2.0, 5.0)]
 
 
 CONTROLLER_INTERP = "interp10"  # short transitions: a tracker stalls in the 40-frame ones (they glide instead of stepping)
-CONTROLLER_POLICY = "tracker_controller"  # the tracker fine-tuned on the controller's generated references
+CONTROLLER_POLICY = "tracker_controller"  # the tracker trained on in the controller's own loop
 
 
 def demo_bank(cache: Path):
