@@ -408,14 +408,20 @@ def demo_bank(cache: Path):
     return packaged_bank()
 
 
+def controller_generator(cache: Path, style_model=None):
+    """The controller's generator: :func:`demo_bank` and the short-transition interpolator."""
+    from hsn_sim.generator.hierarchical import HierarchicalGenerator
+    from hsn_sim.generator.interp import default_interp_model
+
+    return HierarchicalGenerator(demo_bank(cache), default_interp_model(CONTROLLER_INTERP), style_model)
+
+
 def cmd_demo(args) -> int:
     import json
 
     import torch
 
     from hsn_sim.controller import Controller, ControllerConfig, ZeroPolicy
-    from hsn_sim.generator.hierarchical import HierarchicalGenerator
-    from hsn_sim.generator.interp import default_interp_model
     from hsn_sim.generator.style import default_style_model
     from hsn_sim.paths import policies_dir
     from hsn_sim.rl.policy import TrackerPolicy
@@ -424,9 +430,7 @@ def cmd_demo(args) -> int:
 
     torch.set_num_threads(1)
     cache = Path(args.cache) if args.cache else cache_dir()
-    generator = HierarchicalGenerator(
-        demo_bank(cache), default_interp_model(CONTROLLER_INTERP), default_style_model() if args.style else None
-    )
+    generator = controller_generator(cache, default_style_model() if args.style else None)
     policy = ZeroPolicy() if args.policy == "zero" else TrackerPolicy.load(args.policy or policies_dir() / CONTROLLER_POLICY)
     style = args.style
     if style and style != "random" and (Path(style).exists() or "@" in style):

@@ -18,10 +18,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from hsn_sim.cli import CONTROLLER_INTERP, CONTROLLER_POLICY, demo_bank
+from hsn_sim.cli import CONTROLLER_POLICY, controller_generator
 from hsn_sim.controller import Controller, ControllerConfig, ZeroPolicy
-from hsn_sim.generator.hierarchical import HierarchicalGenerator
-from hsn_sim.generator.interp import default_interp_model
 from hsn_sim.paths import cache_dir, policies_dir
 from hsn_sim.rl.policy import TrackerPolicy
 
@@ -38,7 +36,7 @@ def main() -> None:
     parser.add_argument("--json")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    generator = HierarchicalGenerator(demo_bank(Path(args.cache)), default_interp_model(CONTROLLER_INTERP))
+    generator = controller_generator(Path(args.cache))
     policy = ZeroPolicy() if args.policy == "zero" else TrackerPolicy.load(args.policy or policies_dir() / CONTROLLER_POLICY)
     rows = []
     for seed in [0] if args.benchmark else range(args.first_seed, args.first_seed + args.scenarios):

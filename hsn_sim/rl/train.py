@@ -81,46 +81,46 @@ def learning_rate_schedule(config: TrackerConfig):
     return lambda progress: config.learning_rate * max(progress, 0.05)
 
 
-def make_env(library: MotionLibrary, config: TrackerConfig, seed: int):
+def monitored_env(env_id: str, seed: int, info_keywords: tuple[str, ...], **kwargs):
+    """A thunk making one Monitor-wrapped environment, reset with ``seed``."""
+
     def thunk():
-        env = gym.make(
-            ENV_ID,
-            motions=library,
-            future_frames=config.future_frames,
-            termination_distance=config.termination_distance,
-            phase_obs=config.phase_obs,
-        )
-        env = Monitor(env, info_keywords=("fell",))
+        env = Monitor(gym.make(env_id, **kwargs), info_keywords=info_keywords)
         env.reset(seed=seed)
         return env
 
     return thunk
+
+
+def make_env(library: MotionLibrary, config: TrackerConfig, seed: int):
+    return monitored_env(
+        ENV_ID,
+        seed,
+        ("fell",),
+        motions=library,
+        future_frames=config.future_frames,
+        termination_distance=config.termination_distance,
+        phase_obs=config.phase_obs,
+    )
 
 
 def make_controller_env(generator, config: TrackerConfig, seed: int):
-    def thunk():
-        env = gym.make(
-            CONTROLLER_ENV_ID,
-            generator=generator,
-            future_frames=config.future_frames,
-            termination_distance=config.controller_termination,
-        )
-        env = Monitor(env, info_keywords=("fell", "goals_reached"))
-        env.reset(seed=seed)
-        return env
-
-    return thunk
+    return monitored_env(
+        CONTROLLER_ENV_ID,
+        seed,
+        ("fell", "goals_reached"),
+        generator=generator,
+        future_frames=config.future_frames,
+        termination_distance=config.controller_termination,
+    )
 
 
 def controller_generator(config: TrackerConfig):
-    """The controller's generator (its memory bank and transition model), shared by the loop environments."""
-    from hsn_sim.cli import CONTROLLER_INTERP, demo_bank
-    from hsn_sim.generator.hierarchical import HierarchicalGenerator
-    from hsn_sim.generator.interp import default_interp_model
+    """The controller's generator, on the run's dataset cache, shared by the loop environments."""
+    from hsn_sim.cli import controller_generator as generator_on
     from hsn_sim.paths import cache_dir
 
-    cache = Path(config.controller_cache) if config.controller_cache else cache_dir()
-    return HierarchicalGenerator(demo_bank(cache), default_interp_model(CONTROLLER_INTERP))
+    return generator_on(Path(config.controller_cache) if config.controller_cache else cache_dir())
 
 
 def make_vec_env(library: MotionLibrary, config: TrackerConfig, seed: int, n: int, controller_envs: int = 0, generator=None):
