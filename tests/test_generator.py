@@ -11,8 +11,8 @@ import torch
 
 from hsn_sim.generator import bones
 from hsn_sim.generator.interp import InterpConfig, InterpModel, Interpolator
-from hsn_sim.generator.search import SIGMA, MemoryBank, check_goals, random_goals
-from hsn_sim.motion import rotation_z
+from hsn_sim.generator.search import SIGMA, MemoryBank, bent, check_goals, random_goals
+from hsn_sim.motion import Motion, rotation_z
 from hsn_sim.skeleton import canonical
 
 
@@ -88,6 +88,48 @@ def test_placement_points_the_window_along_the_heading(bank):
     np.testing.assert_allclose(placed.root_positions[0, :2], [1.0, -2.0], atol=1e-9)
     disp = placed.root_positions[-1, :2] - placed.root_positions[0, :2]
     assert np.arctan2(disp[1], disp[0]) == pytest.approx(np.pi / 3, abs=1e-9)
+
+
+def test_cut_displacements_are_those_of_the_placed_frames(bank):
+    """The goal-mode query weighs the part of each window a segment keeps, not the whole window."""
+    for i, target in ((3, 1.0), (40, 2.5), (200, 50.0)):
+        distance, alpha = bank.cut_displacements(target)
+        p = bank.place(i, np.zeros(2), heading=0.0, target=target)
+        root = bank.motion(i).slice(0, p.frames).root_positions[:, :2]
+        disp = root[-1] - root[0]
+        assert distance[i] == pytest.approx(np.linalg.norm(disp), abs=1e-9)
+        assert alpha[i] == pytest.approx(np.arctan2(disp[1], disp[0]), abs=1e-9)
+    distance, _ = bank.cut_displacements(50.0)  # nothing is cut
+    np.testing.assert_allclose(distance, bank.distance, atol=1e-9)
+
+
+def test_bent_path_turns_gradually_and_keeps_each_pose():
+    """Five frames 1 m apart along +X, a joint 0.2 m to the left of the root: bent by 90 degrees, frame k
+    turns by 22.5 k degrees and the root's k-th step points that way."""
+    positions = np.zeros((5, 21, 3))
+    positions[:, :, 0] = np.arange(5)[:, None]
+    positions[:, :, 2] = 0.9
+    positions[:, 1, 1] = 0.2
+    out = bent(Motion(positions, 30.0), np.pi / 2).positions
+    angles = np.radians(22.5) * np.arange(5)
+    np.testing.assert_array_equal(out[0], positions[0])
+    root = np.concatenate([[[0.0, 0.0]], np.cumsum(np.stack([np.cos(angles[1:]), np.sin(angles[1:])], axis=1), axis=0)])
+    np.testing.assert_allclose(out[:, 0, :2], root, atol=1e-12)
+    np.testing.assert_allclose(out[:, 1, :2] - out[:, 0, :2], 0.2 * np.stack([-np.sin(angles), np.cos(angles)], axis=1), atol=1e-12)
+    np.testing.assert_array_equal(out[..., 2], positions[..., 2])
+
+
+def test_placement_bends_what_the_turn_limit_leaves(bank):
+    """Facing 0, heading 40 degrees, at most 5 degrees of turn at the seam: the window starts within 5 degrees
+    of the facing and its path is bent until its displacement points at the heading."""
+    i = int(np.argmin(np.abs(bank.alpha)))
+    p = bank.place(i, np.array([1.0, 2.0]), np.radians(40), 50.0, facing=0.0, max_turn=np.radians(5), max_bend=np.radians(90))
+    assert np.degrees(p.yaw) == pytest.approx(5.0)
+    whole = bank.window(p).transformed(p.yaw, p.translation).root_positions
+    np.testing.assert_allclose(whole[0, :2], [1.0, 2.0], atol=1e-9)
+    disp = whole[-1, :2] - whole[0, :2]
+    assert np.degrees(np.arctan2(disp[1], disp[0])) == pytest.approx(40.0, abs=1.0)
+    assert bank.place(i, np.zeros(2), np.radians(40), 50.0, facing=0.0, max_turn=np.radians(5)).bend == 0.0
 
 
 def test_random_goals_turn_at_most_a_right_angle(bank):
@@ -206,12 +248,13 @@ def test_goal_mode_windows_begin_where_the_motion_ends(bank):
     previous = before
     for p in placements:
         assert p.first == 9
-        window = bank.motion(p.index).slice(0, p.frames).transformed(p.yaw, p.translation).positions
+        window = bent(bank.motion(p.index).slice(0, p.frames), p.bend).transformed(p.yaw, p.translation).positions
         np.testing.assert_allclose(window[0, 0, :2], previous[-1, 0, :2], atol=1e-9)
         np.testing.assert_array_equal(bank.placed(p).positions, window[9:])
         previous = bank.placed(p).positions
-    with pytest.raises(ValueError, match="first frame 29 leaves fewer than 2 of its 30 frames"):
-        bank.place(p.index, np.zeros(2), 0.0, 0.1, first=29)
+    assert bank.place(p.index, np.zeros(2), 0.0, 0.1, first=39).frames == 41  # a cut keeps two frames past ``first``
+    with pytest.raises(ValueError, match="first frame 119 leaves fewer than 2 of its 120 frames"):
+        bank.place(p.index, np.zeros(2), 0.0, 50.0, first=119)
 
 
 def test_goal_mode_from_rest_covers_the_gap_at_the_mean_of_its_end_speeds(bank):

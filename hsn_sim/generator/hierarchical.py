@@ -38,7 +38,9 @@ from hsn_sim.generator.search import MemoryBank, Placement, check_goals, entry_f
 from hsn_sim.generator.style import StyleModel
 from hsn_sim.motion import FPS, Motion, facing_directions
 
-MAX_TRANSITION_TURN = np.radians(30.0)  # goal mode: the most a transition turns the character
+MAX_TRANSITION_TURN = np.radians(5.0)  # goal mode: the most a transition turns the character
+MISSED_GOAL_TURN = np.pi  # goal mode: how far the window after a missed goal may turn at its seam
+MAX_BEND = np.radians(60.0)  # goal mode: the most a window's path is bent by (search.bent)
 MAX_SEGMENTS_PER_GOAL = 3  # goal mode: windows placed until one ends within GOAL_TOLERANCE of the goal
 GOAL_TOLERANCE = 0.3  # m
 
@@ -107,7 +109,7 @@ class HierarchicalGenerator:
         placements = []
         for goal in self._expand(here, goals) if goal_mode else goals:
             for attempt in range(MAX_SEGMENTS_PER_GOAL if goal_mode else 1):  # goal mode: until the goal is reached
-                limit = MAX_TRANSITION_TURN if attempt == 0 else np.pi  # a missed goal is turned to in full
+                limit = MAX_TRANSITION_TURN if attempt == 0 else MISSED_GOAL_TURN  # a missed goal is turned to in full
                 to_goal = goal - here
                 heading = float(np.arctan2(to_goal[1], to_goal[0])) if np.linalg.norm(to_goal) > 1e-6 else 0.0
                 fx, fy = facing_directions(last[None])[0]
@@ -122,12 +124,15 @@ class HierarchicalGenerator:
                 window_start, heading_on, distance = _window_start(here, across, goal, 0.0 if lead else speed * span, heading)
                 if goal_mode:  # a window that bends towards the goal, started facing the way the motion faces
                     entry = entry_feature(previous) if lead else None
-                    index = self.bank.query_turn(distance, float(np.angle(np.exp(1j * (heading_on - facing)))), rng, entry)
+                    first = n - 1 if lead else 0
+                    turn = float(np.angle(np.exp(1j * (heading_on - facing))))
+                    index = self.bank.query_turn(distance, turn, rng, entry, first=first)
                     if not lead:  # from rest: the transition covers its gap at the mean of the speeds it leaves and arrives at
                         gap = 0.5 * (speed + self.bank.entry_speed(index)) * span
                         window_start, heading_on, distance = _window_start(here, across, goal, gap, heading)
-                    first = n - 1 if lead else 0
-                    p = self.bank.place(index, window_start, heading_on, distance, facing=facing, max_turn=limit, first=first)
+                    p = self.bank.place(
+                        index, window_start, heading_on, distance, facing=facing, max_turn=limit, first=first, max_bend=MAX_BEND
+                    )
                 else:  # the paper's search: distance only, the window rotated to the segment's direction
                     p = self.bank.place(self.bank.query(distance, rng), window_start, heading_on, distance)
                 placements.append(p)
@@ -181,7 +186,7 @@ class HierarchicalGenerator:
         style_source = self._style_source(style, rng)
         pieces = []
         for p in placements:
-            window = self.bank.motion(p.index).slice(p.first, p.frames)
+            window = self.bank.window(p)
             if style_source is not None:
                 window = self.style_model.transfer(window, style_source, seed=int(rng.integers(2**31)))
             pieces.append(window.transformed(p.yaw, p.translation).positions)

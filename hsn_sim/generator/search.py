@@ -25,6 +25,7 @@ from hsn_sim.data.dataset import Dataset, Window
 from hsn_sim.motion import Motion, facing_directions, rotation_z
 
 SIGMA = 0.05  # m
+MIN_KEPT_FRAMES = 30  # a window cut short still keeps this many frames (and two past the one it plays from)
 ENTRY_TRAVEL_SECONDS = 0.3  # the entry feature measures joint travel over this long at the current velocity
 
 
@@ -38,6 +39,28 @@ class Placement:
     target_distance: float
     frames: int  # the window's frames before ``frames`` are used ...
     first: int = 0  # ... from this one on (goal mode: the transition before it stands in for frames 1 ... first - 1)
+    bend: float = 0.0  # radians the window's path is bent by, gradually from its frame 0 to its last used frame
+
+
+def bent(motion: Motion, bend: float) -> Motion:
+    """``motion`` walked along a gradually bent path: frame k turned about the vertical through its root by
+    ``bend * k / (T - 1)``, and each root step turned by the angle of the frame it arrives at, so frame 0
+    stays as it is and the heading turns at an even rate. A planted foot slides by the turn per frame times
+    its distance from the root (about 2 mm a frame for 45 degrees over 4 s), far less than turning the
+    whole window at once would ask of the transition before it."""
+    if bend == 0.0 or len(motion) < 2:
+        return motion
+    p = motion.positions
+    angles = bend * np.arange(len(p)) / (len(p) - 1)
+    c, s = np.cos(angles), np.sin(angles)
+    steps = np.diff(p[:, 0, :2], axis=0)
+    steps = np.stack([c[1:] * steps[:, 0] - s[1:] * steps[:, 1], s[1:] * steps[:, 0] + c[1:] * steps[:, 1]], axis=1)
+    root = np.concatenate([p[:1, 0, :2], p[0, 0, :2] + np.cumsum(steps, axis=0)])
+    local = p[:, :, :2] - p[:, :1, :2]
+    out = p.copy()
+    out[:, :, 0] = root[:, None, 0] + c[:, None] * local[..., 0] - s[:, None] * local[..., 1]
+    out[:, :, 1] = root[:, None, 1] + s[:, None] * local[..., 0] + c[:, None] * local[..., 1]
+    return Motion(out, motion.fps, motion.provenance)
 
 
 class MemoryBank:
@@ -51,6 +74,7 @@ class MemoryBank:
         self.name = name
         self.distance, self.alpha = self._displacements()
         self._entry = None
+        self._tracks = None
         self._order = np.argsort(self.distance, kind="stable")
         self._sorted = self.distance[self._order]
         self.d_min, self.d_max = float(self._sorted[0]), float(self._sorted[-1])
@@ -96,8 +120,12 @@ class MemoryBank:
         """The window in its canonical frame."""
         return self.dataset.window_motion(self.windows[index])
 
+    def window(self, p: Placement) -> Motion:
+        """The frames of placement ``p`` in the window's canonical frame, bent as it asks."""
+        return bent(self.motion(p.index).slice(0, p.frames), p.bend).slice(p.first, p.frames)
+
     def placed(self, p: Placement) -> Motion:
-        return self.motion(p.index).slice(p.first, p.frames).transformed(p.yaw, p.translation)
+        return self.window(p).transformed(p.yaw, p.translation)
 
     def query(self, d: float, rng: np.random.Generator) -> int:
         """A random window with d - sigma < distance < d (the nearest one if none is in that band)."""
@@ -115,18 +143,41 @@ class MemoryBank:
             self._entry = np.stack([entry_feature(self.motion(i).positions[:2]) for i in range(len(self))])
         return self._entry
 
+    @property
+    def root_tracks(self) -> tuple[np.ndarray, np.ndarray]:
+        """(W, M, 2) each window's root ground track in its canonical frame (a shorter window padded with
+        its last point) and (W,) the windows' lengths."""
+        if self._tracks is None:
+            lengths = np.array([w.length for w in self.windows])
+            tracks = np.zeros((len(self), lengths.max(), 2))
+            for i in range(len(self)):
+                root = self.motion(i).root_positions[:, :2]
+                tracks[i, : len(root)], tracks[i, len(root) :] = root, root[-1]
+            self._tracks = tracks, lengths
+        return self._tracks
+
+    def cut_displacements(self, target: float, first: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """(W,) distance and direction (canonical frame) of each window's root displacement over the frames
+        :meth:`place` keeps of it for a segment of ``target`` metres played from frame ``first``."""
+        tracks, lengths = self.root_tracks
+        frames = _cut_frames(tracks, lengths, self.distance, target, _min_kept(first))
+        disp = tracks[np.arange(len(self)), frames - 1] - tracks[:, 0]
+        return np.linalg.norm(disp, axis=1), np.arctan2(disp[:, 1], disp[:, 0])
+
     def entry_speed(self, index: int) -> float:
         """Horizontal root speed (m/s) at which window ``index`` begins (from its entry feature's root travel)."""
         return float(np.linalg.norm(self.entry_features[index, 63:65]) / ENTRY_TRAVEL_SECONDS)
 
     def query_turn(
-        self, d: float, turn: float, rng: np.random.Generator, entry: np.ndarray | None = None, choices: int = 5
+        self, d: float, turn: float, rng: np.random.Generator, entry: np.ndarray | None = None, choices: int = 5, first: int = 0
     ) -> int:
         """Goal mode: one of the ``choices`` windows nearest to covering ``d`` metres in a direction ``turn``
         radians from their initial facing, and, given ``entry`` (:func:`entry_feature` of the motion before),
-        to beginning the way that motion ends (motion matching). Weights: 0.25 m of distance, 15 degrees of
-        direction and 5 cm of mean joint position or of joint travel in 0.3 s count alike."""
-        miss = np.abs(self.distance - d) / 0.25 + np.abs(np.angle(np.exp(1j * (self.alpha - turn)))) / np.radians(15.0)
+        to beginning the way that motion ends (motion matching). Distance and direction are those of the
+        part of each window that :meth:`place` keeps (played from ``first``). Weights: 0.25 m of distance,
+        15 degrees of direction and 5 cm of mean joint position or of joint travel in 0.3 s count alike."""
+        distance, alpha = self.cut_displacements(d, first)
+        miss = np.abs(distance - d) / 0.25 + np.abs(np.angle(np.exp(1j * (alpha - turn)))) / np.radians(15.0)
         if entry is not None:
             miss = miss + np.abs(self.entry_features - entry).mean(axis=1) / 0.05
         best = np.argpartition(miss, min(choices, len(miss) - 1))[:choices]
@@ -138,34 +189,61 @@ class MemoryBank:
         start_xy: np.ndarray,
         heading: float,
         target: float,
-        min_frames: int = 30,
         facing: float | None = None,
         max_turn: float = np.pi,
         first: int = 0,
+        max_bend: float = 0.0,
     ) -> Placement:
         """Window ``index`` rotated so that its displacement points along ``heading``, starting at ``start_xy``.
         A window that goes farther than ``target`` (+ sigma) is cut where its root has covered ``target``.
         With ``facing``, the rotation is kept within ``max_turn`` of it, so that the window starts facing
-        no more than ``max_turn`` away from where the motion before it ends facing. ``first``: the frame it
-        is played from (its frame 0 still stands at ``start_xy``)."""
+        no more than ``max_turn`` away from where the motion before it ends facing; what that leaves of the
+        turn, up to ``max_bend``, the window's path is :func:`bent` by. ``first``: the frame it is played
+        from (its frame 0 still stands at ``start_xy``)."""
         motion = self.motion(index)
         root = motion.root_positions[:, :2]
-        covered = np.linalg.norm(root - root[0], axis=1)
-        frames = len(motion)
-        if self.distance[index] > target + SIGMA and len(motion) > min_frames:
-            beyond = np.flatnonzero(covered >= target)
-            frames = int(np.clip(beyond[0] + 1 if len(beyond) else len(motion), min_frames, len(motion)))
-        disp = root[frames - 1] - root[0]
-        yaw = float(heading - np.arctan2(disp[1], disp[0])) if np.linalg.norm(disp) > 1e-3 else float(heading)
-        if facing is not None:
-            yaw = facing + float(np.clip(np.angle(np.exp(1j * (yaw - facing))), -max_turn, max_turn))
+        kept = _min_kept(first)
+        frames = int(_cut_frames(root[None], np.array([len(motion)]), self.distance[index : index + 1], target, kept)[0])
         if not 0 <= first < frames - 1:
             raise ValueError(f"window {index}: first frame {first} leaves fewer than 2 of its {frames} frames")
+        used = motion.slice(0, frames)
+        direction = _displacement_direction(used)
+        yaw = float(heading - direction) if direction is not None else float(heading)
+        bend = 0.0
+        if facing is not None:
+            wanted = float(np.angle(np.exp(1j * (yaw - facing))))
+            yaw = facing + float(np.clip(wanted, -max_turn, max_turn))
+            # the bent path's displacement turns by about half the bend: a few secant steps find the bend that aims it
+            for _ in range(3 if max_bend > 0 and abs(wanted) > max_turn and direction is not None else 0):
+                after = _displacement_direction(bent(used, bend))
+                miss = float(np.angle(np.exp(1j * (heading - yaw - after))))
+                bend = float(np.clip(bend + 2.0 * miss, -max_bend, max_bend))
         root0 = rotation_z(yaw) @ motion.root_positions[0]
-        return Placement(index, yaw, np.array([start_xy[0] - root0[0], start_xy[1] - root0[1], 0.0]), target, frames, first)
+        return Placement(index, yaw, np.array([start_xy[0] - root0[0], start_xy[1] - root0[1], 0.0]), target, frames, first, bend)
 
     def style_windows(self, style: str) -> np.ndarray:
         return np.array([i for i, w in enumerate(self.windows) if self.dataset.clips[w.clip].style == style], dtype=int)
+
+
+def _displacement_direction(motion: Motion) -> float | None:
+    """Direction of the root's ground displacement from the first to the last frame (None if under 1 mm)."""
+    disp = motion.root_positions[-1, :2] - motion.root_positions[0, :2]
+    return float(np.arctan2(disp[1], disp[0])) if np.linalg.norm(disp) > 1e-3 else None
+
+
+def _min_kept(first: int) -> int:
+    return max(MIN_KEPT_FRAMES, first + 2)
+
+
+def _cut_frames(tracks: np.ndarray, lengths: np.ndarray, distance: np.ndarray, target: float, min_frames: int) -> np.ndarray:
+    """How many frames of each window (root tracks (W, M, 2), lengths (W,), full displacements (W,)) a
+    segment of ``target`` metres keeps: a window that goes farther than ``target`` + sigma is cut where its
+    root has covered ``target`` (at least ``min_frames`` kept); the others are kept whole."""
+    covered = np.linalg.norm(tracks - tracks[:, :1], axis=2)
+    beyond = covered >= target
+    frames = np.where(beyond.any(axis=1), beyond.argmax(axis=1) + 1, lengths)
+    frames = np.clip(frames, np.minimum(min_frames, lengths), lengths)
+    return np.where((distance > target + SIGMA) & (lengths > min_frames), frames, lengths)
 
 
 def entry_feature(frames: np.ndarray, fps: float = 30.0) -> np.ndarray:
