@@ -14,10 +14,13 @@ of that expected transition and rotated so that its own root displacement points
 Goals farther than the bank's longest window are reached through evenly spaced intermediate
 goals. Random sub-goals follow the paper: a window of the right distance, rotated to the segment's
 direction. User goals (goal mode, what the controller uses) also ask for a window that bends
-towards the goal (``MemoryBank.query_turn``) and start it facing within 30 degrees of where the
-motion before it ends facing: transitions that turn a lot are where the interpolator is weakest
-(its feet sink through the floor, see the model card) and where a tracker falls. A window that
-misses its goal by more than 0.3 m is followed by one that turns to the goal in full.
+towards the goal (``MemoryBank.query_turn``, judged on the part of it the segment keeps) and start
+it facing within 5 degrees of where the motion before it ends facing; the rest of the turn, up to
+60 degrees, the window's path is bent by, evenly along it (``search.bent``). A transition that
+turns the body at once is where a tracker falls: with 25-30 degrees at the seam about 40 % of the
+transitions threw the simulated character, with under 5 degrees 5 % (see the controller's model
+card). A window that misses its goal by more than 0.3 m is followed by one that turns to the goal
+in full.
 
 Goal mode after motion is motion matching: the window is chosen to begin the way the motion ends
 (pose and joint velocities), so its frame 0 is put where the motion ends and it is played from
