@@ -115,7 +115,9 @@ def test_bent_path_turns_gradually_and_keeps_each_pose():
     np.testing.assert_array_equal(out[0], positions[0])
     root = np.concatenate([[[0.0, 0.0]], np.cumsum(np.stack([np.cos(angles[1:]), np.sin(angles[1:])], axis=1), axis=0)])
     np.testing.assert_allclose(out[:, 0, :2], root, atol=1e-12)
-    np.testing.assert_allclose(out[:, 1, :2] - out[:, 0, :2], 0.2 * np.stack([-np.sin(angles), np.cos(angles)], axis=1), atol=1e-12)
+    np.testing.assert_allclose(
+        out[:, 1, :2] - out[:, 0, :2], 0.2 * np.stack([-np.sin(angles), np.cos(angles)], axis=1), atol=1e-12
+    )
     np.testing.assert_array_equal(out[..., 2], positions[..., 2])
 
 
