@@ -40,7 +40,6 @@ from hsn_sim.sim.reference import ReferenceTrajectory
 MAX_GOAL_DISTANCE = 50.0  # m
 PLAN_REACH = 6.0  # m: a farther goal is planned towards in legs of this length (bounds a plan's latency)
 REACH_SPEED = 1.5  # m/s: a brisk walk, the pace a goal list must be reachable at within the duration
-START_FRAMES = 2  # frames of a bank window the reference begins with when no start is given
 
 
 @dataclass
@@ -141,11 +140,11 @@ class Controller:
         if start is None:  # the first frames of a random walking window of the bank
             walks = [i for i in range(len(generator.bank)) if (generator.bank.label(i, "content") or "").endswith("_walk")]
             pick = walks[int(self.rng.integers(len(walks)))] if walks else int(self.rng.integers(len(generator.bank)))
-            start = generator.bank.motion(pick).slice(0, START_FRAMES)  # at the origin, facing +X
+            start = generator.bank.motion(pick).slice(0, 2)  # at the origin, facing +X
             first = np.asarray(goals, dtype=float).reshape(-1, 2)[:1]
             if len(first) and np.all(np.isfinite(first)) and np.linalg.norm(first) > 1e-6:
                 start = start.transformed(float(np.arctan2(first[0, 1], first[0, 0])))  # facing the first goal
-        self.positions = start.positions[-START_FRAMES:].copy()  # the kinematic reference (world joint positions)
+        self.positions = start.positions[-2:].copy()  # the kinematic reference (world joint positions)
         self.goals = check_goal_list(self.positions[-1, 0, :2], np.asarray(goals, dtype=float).reshape(-1, 2), duration)
         self.duration = duration
         self.planned_goals = 0  # goals the reference buffer already leads to

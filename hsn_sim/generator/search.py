@@ -144,23 +144,23 @@ class MemoryBank:
         return self._entry
 
     @property
-    def root_tracks(self) -> tuple[np.ndarray, np.ndarray]:
+    def root_tracks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(W, M, 2) each window's root ground track in its canonical frame (a shorter window padded with
-        its last point) and (W,) the windows' lengths."""
+        its last point), (W,) the windows' lengths and (W, M) how far each frame's root is from frame 0's."""
         if self._tracks is None:
             lengths = np.array([w.length for w in self.windows])
             tracks = np.zeros((len(self), lengths.max(), 2))
             for i in range(len(self)):
                 root = self.motion(i).root_positions[:, :2]
                 tracks[i, : len(root)], tracks[i, len(root) :] = root, root[-1]
-            self._tracks = tracks, lengths
+            self._tracks = tracks, lengths, np.linalg.norm(tracks - tracks[:, :1], axis=2)
         return self._tracks
 
     def cut_displacements(self, target: float, first: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """(W,) distance and direction (canonical frame) of each window's root displacement over the frames
         :meth:`place` keeps of it for a segment of ``target`` metres played from frame ``first``."""
-        tracks, lengths = self.root_tracks
-        frames = _cut_frames(tracks, lengths, self.distance, target, _min_kept(first))
+        tracks, lengths, covered = self.root_tracks
+        frames = _cut_frames(covered, lengths, self.distance, target, _min_kept(first))
         disp = tracks[np.arange(len(self)), frames - 1] - tracks[:, 0]
         return np.linalg.norm(disp, axis=1), np.arctan2(disp[:, 1], disp[:, 0])
 
@@ -202,8 +202,10 @@ class MemoryBank:
         from (its frame 0 still stands at ``start_xy``)."""
         motion = self.motion(index)
         root = motion.root_positions[:, :2]
-        kept = _min_kept(first)
-        frames = int(_cut_frames(root[None], np.array([len(motion)]), self.distance[index : index + 1], target, kept)[0])
+        covered = np.linalg.norm(root - root[0], axis=1)
+        frames = int(
+            _cut_frames(covered[None], np.array([len(motion)]), self.distance[index : index + 1], target, _min_kept(first))[0]
+        )
         if not 0 <= first < frames - 1:
             raise ValueError(f"window {index}: first frame {first} leaves fewer than 2 of its {frames} frames")
         used = motion.slice(0, frames)
@@ -213,11 +215,12 @@ class MemoryBank:
         if facing is not None:
             wanted = float(np.angle(np.exp(1j * (yaw - facing))))
             yaw = facing + float(np.clip(wanted, -max_turn, max_turn))
-            # the bent path's displacement turns by about half the bend: a few secant steps find the bend that aims it
-            for _ in range(3 if max_bend > 0 and abs(wanted) > max_turn and direction is not None else 0):
-                after = _displacement_direction(bent(used, bend))
-                miss = float(np.angle(np.exp(1j * (heading - yaw - after))))
-                bend = float(np.clip(bend + 2.0 * miss, -max_bend, max_bend))
+            if max_bend > 0 and abs(wanted) > max_turn and direction is not None:
+                # the bent path's displacement turns by about half the bend: three steps find the bend that aims it
+                for _ in range(3):
+                    after = _displacement_direction(bent(used, bend))
+                    miss = float(np.angle(np.exp(1j * (heading - yaw - after))))
+                    bend = float(np.clip(bend + 2.0 * miss, -max_bend, max_bend))
         root0 = rotation_z(yaw) @ motion.root_positions[0]
         return Placement(index, yaw, np.array([start_xy[0] - root0[0], start_xy[1] - root0[1], 0.0]), target, frames, first, bend)
 
@@ -235,11 +238,10 @@ def _min_kept(first: int) -> int:
     return max(MIN_KEPT_FRAMES, first + 2)
 
 
-def _cut_frames(tracks: np.ndarray, lengths: np.ndarray, distance: np.ndarray, target: float, min_frames: int) -> np.ndarray:
-    """How many frames of each window (root tracks (W, M, 2), lengths (W,), full displacements (W,)) a
-    segment of ``target`` metres keeps: a window that goes farther than ``target`` + sigma is cut where its
-    root has covered ``target`` (at least ``min_frames`` kept); the others are kept whole."""
-    covered = np.linalg.norm(tracks - tracks[:, :1], axis=2)
+def _cut_frames(covered: np.ndarray, lengths: np.ndarray, distance: np.ndarray, target: float, min_frames: int) -> np.ndarray:
+    """How many frames of each window (root distance from frame 0 per frame (W, M), lengths (W,), full
+    displacements (W,)) a segment of ``target`` metres keeps: a window that goes farther than ``target`` +
+    sigma is cut where its root has covered ``target`` (at least ``min_frames`` kept); the others whole."""
     beyond = covered >= target
     frames = np.where(beyond.any(axis=1), beyond.argmax(axis=1) + 1, lengths)
     frames = np.clip(frames, np.minimum(min_frames, lengths), lengths)
