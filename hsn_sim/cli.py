@@ -200,6 +200,7 @@ def cmd_train_tracker(args) -> int:
         log_folder=str(log_folder),
         device=args.device,
         phase_obs=args.phase,
+        far_frames=args.far_frames,
         **({"learning_rate": args.learning_rate} if args.learning_rate else {}),
         controller_envs=args.controller_envs,
         controller_cache=str(cache),
@@ -314,6 +315,13 @@ def _goal(text: str):
     except ValueError:
         raise argparse.ArgumentTypeError(f"goal {text!r} is not X,Y (metres on the ground)") from None
     return x, y
+
+
+def _offsets(text: str) -> list[int]:
+    try:
+        return [int(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of frame offsets such as 10,20") from None
 
 
 def cmd_generate(args) -> int:
@@ -585,6 +593,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--learning-rate", type=float, help="PPO's initial learning rate, decaying linearly (default: TrackerConfig's)"
     )
     p.add_argument("--phase", action="store_true", help="DeepMimic's one-clip mode: the clip's phase is observed")
+    p.add_argument(
+        "--far-frames",
+        type=_offsets,
+        default=[],
+        help="farther reference frames observed besides the next two, e.g. 10,20 (with --init-from a policy without "
+        "them: its observation is widened, the new inputs starting at zero weight)",
+    )
     p.add_argument(
         "--controller-envs",
         type=int,

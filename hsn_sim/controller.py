@@ -90,6 +90,7 @@ class ZeroPolicy:
     """Zero actions: the PD servos follow the reference as it is (a baseline and for tests)."""
 
     future_frames = 2
+    far_frames = ()
 
     def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
         return np.zeros(35, dtype=np.float32)
@@ -114,8 +115,8 @@ def scenario_time_limit(start_xy: np.ndarray, goals: np.ndarray) -> float:
 
 
 class Controller:
-    """``policy``: the tracker (``act(obs)`` and ``future_frames``), or None when the caller passes each
-    step's action to :meth:`step` (training in the controller's loop, :mod:`hsn_sim.envs.control`)."""
+    """``policy``: the tracker (``act(obs)``, ``future_frames`` and ``far_frames``), or None when the caller
+    passes each step's action to :meth:`step` (training in the controller's loop, :mod:`hsn_sim.envs.control`)."""
 
     def __init__(
         self,
@@ -128,10 +129,13 @@ class Controller:
         duration: float | None = None,
         config: ControllerConfig | None = None,
         future_frames: int | None = None,
+        far_frames: tuple[int, ...] = (),
     ):
         self.generator = generator
         self.policy = policy
         self.future_frames = policy.future_frames if policy is not None else (future_frames or 2)
+        far_frames = tuple(policy.far_frames) if policy is not None else tuple(far_frames)
+        self.horizon = max((self.future_frames, *far_frames))  # the farthest reference frame the policy observes
         self.style = style
         self.config = config or ControllerConfig()
         self.rng = np.random.default_rng(seed)
@@ -153,7 +157,9 @@ class Controller:
         self.log = ControllerLog()
         self.clip = self._make_clip(self.positions)
         library = MotionLibrary([self.clip])
-        self.env = TrackingEnv(library, future_frames=self.future_frames, termination_distance=np.inf, failure_weighted=False)
+        self.env = TrackingEnv(
+            library, future_frames=self.future_frames, far_frames=far_frames, termination_distance=np.inf, failure_weighted=False
+        )
         self.frame = 0
         _ = generator.bank.entry_features, generator.bank.root_tracks  # built once, before planning is timed
         self._ensure_buffer()
@@ -190,7 +196,7 @@ class Controller:
         self.env.library.clips[0] = self.clip
 
     def _ensure_buffer(self) -> None:
-        need = self.frame + self.future_frames + int(self.config.lookahead * CONTROL_HZ)
+        need = self.frame + self.horizon + int(self.config.lookahead * CONTROL_HZ)
         while len(self.positions) < need and self.planned_goals < len(self.goals):
             began = time.perf_counter()
             goal = self.goals[self.planned_goals]
@@ -219,7 +225,7 @@ class Controller:
         self.reached = [self.reached[k] for k in done] + [None] * len(new)
         self.closest = [self.closest[k] for k in done] + [np.inf] * len(new)
         self.planned_goals = len(done)
-        self._truncate(self.frame + self.future_frames + self.config.keep_after_replan)
+        self._truncate(self.frame + self.horizon + self.config.keep_after_replan)
         self._ensure_buffer()
 
     def add_goal(self, xy) -> None:
@@ -262,7 +268,7 @@ class Controller:
         """One 30 Hz step, with the policy's action or the given one; returns whether the character fell,
         the tracking reward and the environment's info."""
         self._ensure_buffer()
-        if self.frame + self.future_frames >= len(self.clip):
+        if self.frame + self.horizon >= len(self.clip):
             if self.planned_goals < len(self.goals):
                 self.log.underruns += 1  # planning did not keep up
             self._append(np.repeat(self.positions[-1:], self.config.hold_frames, axis=0))  # hold the last pose

@@ -40,11 +40,18 @@ def test_headless_scenario_summary_matches_the_recorded_trajectory(generator):
         assert np.linalg.norm(ref_root - g, axis=1).min() < 0.5
 
 
-def test_goal_change_replans_without_a_jump(generator, dataset):
-    c = Controller(generator, ZeroPolicy(), goals=[[3.0, 0.0]], seed=1, config=ControllerConfig(reset_on_fall=True))
+class FarSightedZeroPolicy(ZeroPolicy):
+    far_frames = (20,)
+
+
+@pytest.mark.parametrize("policy", [ZeroPolicy(), FarSightedZeroPolicy()], ids=["near", "far"])
+def test_goal_change_replans_without_a_jump(generator, dataset, policy):
+    c = Controller(generator, policy, goals=[[3.0, 0.0]], seed=1, config=ControllerConfig(reset_on_fall=True))
+    assert c.horizon == max((2, *policy.far_frames))
+    assert c.obs.shape == (1 + 60 + 126 + 63 + 63 + 315 * (2 + len(policy.far_frames)),)
     for _ in range(45):
         c.step()
-    cut = c.frame + c.policy.future_frames + c.config.keep_after_replan
+    cut = c.frame + c.horizon + c.config.keep_after_replan  # the frames the policy has looked at stay
     c.set_goals([[1.0, 3.0]])
     jumps = np.linalg.norm(np.diff(c.positions, axis=0), axis=-1).max(-1)  # (T - 1,) largest joint step
     real = np.concatenate(

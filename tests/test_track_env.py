@@ -146,6 +146,30 @@ def test_observation_layout(library):
     assert obs[0] == pytest.approx(env.unwrapped.data.qpos[2])
 
 
+def test_far_frames_observe_the_reference_that_many_frames_ahead(library):
+    """The block of far frame k starts with the reference's body positions at t + k relative to the
+    pelvis, in the heading frame; near the clip's end, with its last frame's."""
+    env = make(library, far_frames=(5, 30)).unwrapped
+    assert env.observation_space.shape == (1 + 60 + 126 + 63 + 63 + 4 * 315,)
+    clip = env.library.clips[0]
+    for start, ahead in ((10, (15, 40)), (len(clip) - 12, (len(clip) - 7, len(clip) - 1))):
+        obs, _ = env.reset(options={"clip": 0, "frame": start})
+        root = env.body_pos[0]
+        fx, fy = env.body_rot[0][0, 0], env.body_rot[0][1, 0]
+        c, s = np.array([fx, fy]) / np.hypot(fx, fy)
+        to_heading = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+        base = 1 + 60 + 126 + 63 + 63 + 2 * 315
+        for j, t in enumerate(ahead):
+            expected = (clip.body_pos[t] - root) @ to_heading.T
+            assert np.allclose(obs[base + 315 * j : base + 315 * j + 63], expected.ravel(), atol=1e-5)
+
+
+@pytest.mark.parametrize("far", [(2,), (10, 5), (3, 3)])
+def test_far_frames_must_increase_beyond_the_near_ones(library, far):
+    with pytest.raises(ValueError, match="far_frames must increase and lie beyond future_frames=2"):
+        make(library, far_frames=far)
+
+
 def test_rgb_render_draws(library):
     env = make(library, render_mode="rgb_array")
     env.reset(seed=0)

@@ -11,7 +11,7 @@ import pytest
 from hsn_sim.envs.library import MotionLibrary
 from hsn_sim.io.load import load_motion
 from hsn_sim.rl.policy import TrackerPolicy, export_policy
-from hsn_sim.rl.train import TrackerConfig, latest_checkpoint, train_tracker
+from hsn_sim.rl.train import TrackerConfig, check_compatible, latest_checkpoint, train_tracker
 
 
 @pytest.fixture(scope="module")
@@ -104,6 +104,50 @@ def test_mismatched_policy_is_refused(tiny_run, tmp_path):
     (folder / "model.zip").write_bytes(b"garbage")
     with pytest.raises(ValueError, match="cannot load the policy files"):
         TrackerPolicy.load(folder)
+
+
+def test_widened_policy_acts_as_before_and_normalises_new_inputs_like_the_nearest(tiny_run, tmp_path):
+    """A policy without far frames, started on an observation with one: on the old inputs it acts and
+    values exactly as before whatever the new inputs hold, and the new inputs take the statistics of
+    the last near frame's block."""
+    import torch
+
+    from hsn_sim.rl.train import make_vec_env, widened
+
+    root, config, run = tiny_run
+    start = export_policy(
+        run / "Track-v0.zip", run / "vecnormalize.pkl", tmp_path / "start", {"future_frames": 2, "termination_distance": 0.3}
+    )
+    old = TrackerPolicy.load(start)
+    wide = TrackerConfig(**{**config.__dict__, "far_frames": [6], "init_from": str(start)})
+    envs = make_vec_env(MotionLibrary.load(root / "lib.npz"), wide, 0, 1)
+    model, stats = widened(str(start), envs, wide, tmp_path)
+    n = old.model.observation_space.shape[0]
+    assert stats.observation_space.shape == (n + 315,)
+    assert np.array_equal(stats.obs_rms.mean[n:], old.normalizer.obs_rms.mean[n - 315 :])
+    assert np.array_equal(stats.obs_rms.var[:n], old.normalizer.obs_rms.var)
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(4, n + 315)).astype(np.float32)
+    stats.training = False
+    for junk in (0.0, 50.0):
+        wide_obs = obs.copy()
+        wide_obs[:, n:] += junk
+        acts, _ = model.predict(stats.normalize_obs(wide_obs), deterministic=True)
+        old_acts, _ = old.model.predict(old.normalizer.normalize_obs(obs[:, :n]), deterministic=True)
+        assert np.allclose(acts, old_acts, atol=1e-5)
+        with torch.no_grad():
+            values = model.policy.predict_values(torch.as_tensor(stats.normalize_obs(wide_obs)))
+            old_values = old.model.policy.predict_values(torch.as_tensor(old.normalizer.normalize_obs(obs[:, :n])))
+        assert torch.allclose(values, old_values, atol=1e-5)
+    # exported with its far frame, it loads, fine-tunes as it is, and refuses a run without it
+    model.save(tmp_path / "wide.zip")
+    stats.save(str(tmp_path / "wide.pkl"))
+    meta = {"future_frames": 2, "far_frames": [6], "termination_distance": 0.3}
+    folder = export_policy(tmp_path / "wide.zip", tmp_path / "wide.pkl", tmp_path / "wide", meta)
+    assert TrackerPolicy.load(folder).far_frames == (6,)
+    assert check_compatible(str(folder), wide) is False
+    with pytest.raises(ValueError, match=r"trained with far_frames=\[6\], this run has \[\]"):
+        check_compatible(str(folder), config)
 
 
 def test_fine_tuning_in_the_controller_loop(tiny_run, imported, tmp_path):

@@ -22,7 +22,7 @@ import gymnasium as gym
 import numpy as np
 
 from hsn_sim.controller import Controller
-from hsn_sim.envs.track import CONTROL_HZ, observation_size
+from hsn_sim.envs.track import CONTROL_HZ, check_far_frames, observation_size
 from hsn_sim.generator.hierarchical import HierarchicalGenerator
 
 MIN_SCENARIO_SEED = 1000
@@ -31,22 +31,33 @@ MIN_SCENARIO_SEED = 1000
 class ControllerLoopEnv(gym.Env):
     metadata = {"render_modes": [], "render_fps": CONTROL_HZ}
 
-    def __init__(self, generator: HierarchicalGenerator, future_frames: int = 2, termination_distance: float = 0.5):
+    def __init__(
+        self,
+        generator: HierarchicalGenerator,
+        future_frames: int = 2,
+        termination_distance: float = 0.5,
+        far_frames: tuple[int, ...] = (),
+    ):
         super().__init__()
         if not isinstance(generator, HierarchicalGenerator):
             raise TypeError(f"generator must be a HierarchicalGenerator, got {type(generator).__name__}")
         self.generator = generator
         self.future_frames = future_frames
+        self.far_frames = check_far_frames(far_frames, future_frames)
         self.termination_distance = termination_distance
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(35,), dtype=np.float32)
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(observation_size(future_frames),), dtype=np.float32)
+        self.observation_space = gym.spaces.Box(
+            -np.inf, np.inf, shape=(observation_size(future_frames, far_frames=self.far_frames),), dtype=np.float32
+        )
         self.controller: Controller | None = None
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         options = options or {}
         scenario = int(options.get("scenario", self.np_random.integers(MIN_SCENARIO_SEED, 2**31)))
-        self.controller = Controller.scenario(self.generator, None, scenario, future_frames=self.future_frames)
+        self.controller = Controller.scenario(
+            self.generator, None, scenario, future_frames=self.future_frames, far_frames=self.far_frames
+        )
         self.steps_left = int(round(self.controller.duration * CONTROL_HZ))
         return self.controller.obs, {"scenario": scenario, "goals": len(self.controller.goals)}
 

@@ -10,7 +10,9 @@ so a zero action means "follow the reference". ``scale_j`` = a quarter of the jo
 between 0.15 and 0.6 rad.
 
 Observation (float32, all in the character's heading frame: pelvis yaw removed, origin at the
-pelvis; K = ``future_frames`` reference frames t+1 ... t+K)
+pelvis; K = ``future_frames`` reference frames t+1 ... t+K, then one more for each offset of
+``far_frames``, e.g. (10, 20): frames t+10 and t+20, so that a policy sees a change of gait or
+heading coming a fraction of a second ahead; past the clip's end, its last frame)
 
     ===========================  =====  ==================================================
     part                          size  content
@@ -20,7 +22,7 @@ pelvis; K = ``future_frames`` reference frames t+1 ... t+K)
     body orientations               126  21 rotation matrices, first two columns
     body linear velocities           63  (m/s)
     body angular velocities          63  (rad/s)
-    per future frame k (x K)        315  reference body positions relative to the pelvis (63),
+    per future frame k (x K + F)    315  reference body positions relative to the pelvis (63),
                                          reference minus simulated body positions (63),
                                          reference orientations (126), reference minus
                                          simulated linear velocities (63)
@@ -71,9 +73,20 @@ class RewardConfig:
     names: tuple[str, ...] = ("pose", "velocity", "end_effector", "root", "com")
 
 
-def observation_size(future_frames: int, phase_obs: bool = False) -> int:
+FRAME_BLOCK = 315  # observation inputs per future frame
+
+
+def observation_size(future_frames: int, phase_obs: bool = False, far_frames: tuple[int, ...] = ()) -> int:
     """The observation's length (the table in this module's docstring)."""
-    return 1 + 60 + 126 + 63 + 63 + 315 * future_frames + (1 if phase_obs else 0)
+    return 1 + 60 + 126 + 63 + 63 + FRAME_BLOCK * (future_frames + len(far_frames)) + (1 if phase_obs else 0)
+
+
+def check_far_frames(far_frames, future_frames: int) -> tuple[int, ...]:
+    """``far_frames`` as a tuple of increasing offsets beyond ``future_frames``."""
+    far = tuple(int(k) for k in far_frames)
+    if any(b <= a for a, b in zip((future_frames, *far), far, strict=False)):
+        raise ValueError(f"far_frames must increase and lie beyond future_frames={future_frames}, got {list(far)}")
+    return far
 
 
 def _squared(x: np.ndarray) -> float:
@@ -100,6 +113,7 @@ class TrackingEnv(gym.Env):
         termination_distance: float = 0.3,
         phase_obs: bool = False,
         render_mode: str | None = None,
+        far_frames: tuple[int, ...] = (),
         reward: RewardConfig = RewardConfig(),
         failure_weighted: bool = True,
     ):
@@ -117,6 +131,7 @@ class TrackingEnv(gym.Env):
                 raise ValueError(f"clip {clip.name!r} runs at {clip.fps} fps; the environment acts at {CONTROL_HZ} Hz")
         self.library = motions
         self.future_frames = future_frames
+        self.far_frames = check_far_frames(far_frames, future_frames)
         self.termination_distance = termination_distance
         self.phase_obs = phase_obs
         self.render_mode = render_mode
@@ -144,7 +159,7 @@ class TrackingEnv(gym.Env):
         nu = self.model.nu
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(nu,), dtype=np.float32)
         self.observation_space = gym.spaces.Box(
-            -np.inf, np.inf, shape=(observation_size(future_frames, phase_obs),), dtype=np.float32
+            -np.inf, np.inf, shape=(observation_size(future_frames, phase_obs, self.far_frames),), dtype=np.float32
         )
         self.clip_index, self.frame = 0, 0
         self._renderer = None
@@ -274,7 +289,7 @@ class TrackingEnv(gym.Env):
             (self.body_angvel @ inv.T).ravel(),
         ]
         last = len(clip) - 1
-        for k in range(1, self.future_frames + 1):
+        for k in (*range(1, self.future_frames + 1), *self.far_frames):
             t = min(self.frame + k, last)
             ref_pos = clip.body_pos[t]
             parts += [

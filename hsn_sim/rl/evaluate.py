@@ -88,6 +88,7 @@ def evaluate_tracker(
     env = TrackingEnv(
         library,
         future_frames=policy.future_frames,
+        far_frames=policy.far_frames,
         termination_distance=SUCCESS_ERROR,
         failure_weighted=False,
         phase_obs=bool(policy.meta.get("phase_obs", False)),

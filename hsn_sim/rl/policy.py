@@ -53,6 +53,10 @@ class TrackerPolicy:
     def future_frames(self) -> int:
         return int(self.meta["future_frames"])
 
+    @property
+    def far_frames(self) -> tuple[int, ...]:
+        return tuple(self.meta.get("far_frames", ()))
+
     def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
         normalized = self.normalizer.normalize_obs(np.asarray(obs, dtype=np.float32)[None])
         action, _ = self.model.predict(normalized, deterministic=deterministic)
@@ -90,7 +94,7 @@ class TrackerPolicy:
             model = PPO.load(folder / "model.zip", device=device)
         except Exception as exc:  # a corrupt zip or pickle can raise almost anything
             raise ValueError(f"{folder}: cannot load the policy files ({type(exc).__name__}: {exc})") from None
-        expected = observation_size(meta["future_frames"], meta.get("phase_obs", False))
+        expected = observation_size(meta["future_frames"], meta.get("phase_obs", False), tuple(meta.get("far_frames", ())))
         if model.observation_space.shape != (expected,) or normalizer.obs_rms.mean.shape != (expected,):
             raise ValueError(f"{folder}: observation size {model.observation_space.shape} does not match the layout ({expected})")
         normalizer.training = False
@@ -106,6 +110,7 @@ def export_policy(model_zip: Path, stats: Path, out: Path, config: dict, extra: 
         "env_id": ENV_ID,
         "obs_layout_version": OBS_LAYOUT_VERSION,
         "future_frames": config["future_frames"],
+        "far_frames": list(config.get("far_frames", [])),
         "phase_obs": bool(config.get("phase_obs", False)),
         "termination_distance": config["termination_distance"],
         "controller_loop_envs": int(config.get("controller_envs", 0)),  # of its training envs, in hsn_sim/ControlTrack-v0

@@ -10,7 +10,9 @@ Run folders follow rl-zoo3's layout, ``<log_folder>/ppo/Track-v0_<N>/``:
 ``--resume RUN`` continues the newest checkpoint of a run exactly: its step counter, its
 learning-rate schedule (progress = steps / total steps) and its normalisation statistics.
 ``--init-from POLICY`` starts a new run from an exported policy's weights and statistics
-(fine-tuning). ``--controller-envs N`` makes N of the environments ``hsn_sim/ControlTrack-v0``
+(fine-tuning); a policy trained without ``far_frames`` may start a run that observes them: the
+new inputs get zero weights, so it acts exactly as before until training finds a use for them
+(:func:`widened`). ``--controller-envs N`` makes N of the environments ``hsn_sim/ControlTrack-v0``
 (the controller's own loop, :mod:`hsn_sim.envs.control`, with the memory bank of the dataset
 cache); the evaluation then runs there too.
 Training uses one torch thread and a DummyVecEnv: on a small CPU machine a SubprocVecEnv's
@@ -35,6 +37,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from hsn_sim.envs.library import MotionLibrary
+from hsn_sim.envs.track import FRAME_BLOCK, check_far_frames
 
 ENV_ID = "hsn_sim/Track-v0"
 CONTROLLER_ENV_ID = "hsn_sim/ControlTrack-v0"
@@ -60,6 +63,7 @@ class TrackerConfig:
     log_std_init: float = -1.0
     net_arch: list[int] = field(default_factory=lambda: [512, 256])
     future_frames: int = 2
+    far_frames: list[int] = field(default_factory=list)  # farther reference frames observed (Track-v0's far_frames)
     termination_distance: float = 0.3
     phase_obs: bool = False  # DeepMimic's one-clip mode: the clip's phase in the observation
     controller_envs: int = 0  # how many of the n_envs run the controller's loop (ControlTrack-v0)
@@ -74,6 +78,7 @@ class TrackerConfig:
     def __post_init__(self):
         if not 0 <= self.controller_envs <= self.n_envs:
             raise ValueError(f"controller_envs must be between 0 and n_envs={self.n_envs}, got {self.controller_envs}")
+        self.far_frames = list(check_far_frames(self.far_frames, self.future_frames))
 
 
 def learning_rate_schedule(config: TrackerConfig):
@@ -99,6 +104,7 @@ def make_env(library: MotionLibrary, config: TrackerConfig, seed: int):
         ("fell",),
         motions=library,
         future_frames=config.future_frames,
+        far_frames=tuple(config.far_frames),
         termination_distance=config.termination_distance,
         phase_obs=config.phase_obs,
     )
@@ -111,6 +117,7 @@ def make_controller_env(generator, config: TrackerConfig, seed: int):
         ("fell", "goals_reached"),
         generator=generator,
         future_frames=config.future_frames,
+        far_frames=tuple(config.far_frames),
         termination_distance=config.controller_termination,
     )
 
@@ -132,14 +139,79 @@ def make_vec_env(library: MotionLibrary, config: TrackerConfig, seed: int, n: in
     return DummyVecEnv(thunks)
 
 
-def check_compatible(policy_folder: str, config: TrackerConfig) -> None:
-    """A policy to fine-tune must observe what this run's environments give it (and suit this installation)."""
+def check_compatible(policy_folder: str, config: TrackerConfig) -> bool:
+    """A policy to fine-tune must observe what this run's environments give it (and suit this installation),
+    or, trained without far frames, a prefix of it; returns whether its observation is to be widened."""
     from hsn_sim.rl.policy import TrackerPolicy
 
     meta = TrackerPolicy.load(policy_folder).meta
     for key in ("future_frames", "phase_obs"):
         if meta.get(key, False) != getattr(config, key):
             raise ValueError(f"{policy_folder}: trained with {key}={meta.get(key)}, this run has {getattr(config, key)}")
+    far = list(meta.get("far_frames", []))
+    if far == config.far_frames:
+        return False
+    if far or config.phase_obs:  # widening appends the far frames' inputs: only a policy without any has them last
+        raise ValueError(f"{policy_folder}: trained with far_frames={far}, this run has {config.far_frames}")
+    return True
+
+
+def new_model(envs, config: TrackerConfig, run: Path) -> PPO:
+    return PPO(
+        "MlpPolicy",
+        envs,
+        learning_rate=learning_rate_schedule(config),
+        target_kl=config.target_kl,
+        n_steps=config.n_steps,
+        batch_size=config.batch_size,
+        n_epochs=config.n_epochs,
+        gamma=config.gamma,
+        gae_lambda=config.gae_lambda,
+        clip_range=config.clip_range,
+        policy_kwargs={
+            "net_arch": {"pi": config.net_arch, "vf": config.net_arch},
+            "log_std_init": config.log_std_init,
+            "activation_fn": torch.nn.ReLU,
+        },
+        tensorboard_log=str(run / "tensorboard"),
+        seed=config.seed,
+        device=config.device,
+        verbose=0,
+    )
+
+
+def widened(policy_folder: str, envs, config: TrackerConfig, run: Path) -> tuple[PPO, VecNormalize]:
+    """A new model and statistics for ``envs`` from a policy whose observation is a prefix of theirs: the
+    first layers' weights for the new inputs are zero (the policy and the value act exactly as before), and
+    the new inputs' normalisation starts from the statistics of the policy's last future frame's block (the
+    same quantities, a few frames nearer), so that they enter training on the right scale."""
+    import pickle
+
+    old = PPO.load(Path(policy_folder) / "model.zip", device=config.device)
+    with open(Path(policy_folder) / "vecnormalize.pkl", "rb") as f:
+        old_stats = pickle.load(f)
+    n_old = old.observation_space.shape[0]
+    envs = VecNormalize(envs, norm_obs=True, norm_reward=False, gamma=config.gamma, clip_obs=old_stats.clip_obs)
+    n_new = envs.observation_space.shape[0]
+    block = FRAME_BLOCK
+    repeats = (n_new - n_old) // block
+    for name in ("mean", "var"):
+        old_values = getattr(old_stats.obs_rms, name)
+        setattr(envs.obs_rms, name, np.concatenate([old_values, np.tile(old_values[n_old - block :], repeats)]))
+    envs.obs_rms.count = old_stats.obs_rms.count
+    model = new_model(envs, config, run)
+    state = model.policy.state_dict()
+    for key, value in old.policy.state_dict().items():
+        if value.shape == state[key].shape:
+            state[key] = value
+        elif value.ndim == 2 and value.shape[1] == n_old:  # a first layer: old inputs first, the new ones at zero
+            state[key] = torch.cat([value, torch.zeros(value.shape[0], n_new - n_old)], dim=1)
+        else:
+            raise ValueError(
+                f"{policy_folder}: parameter {key} of shape {tuple(value.shape)} does not fit {tuple(state[key].shape)}"
+            )
+    model.policy.load_state_dict(state)
+    return model, envs
 
 
 def next_run_folder(log_folder: Path) -> Path:
@@ -181,12 +253,14 @@ def train_tracker(
     generator = controller_generator(config) if config.controller_envs else None
     envs = make_vec_env(library, config, config.seed, config.n_envs, config.controller_envs, generator)
     eval_env = make_vec_env(eval_library, config, config.seed + 1000, 1, min(config.controller_envs, 1), generator)
-    if resume or config.init_from:
+    widen = bool(config.init_from) and not resume and check_compatible(config.init_from, config)
+    if widen:
+        model, envs = widened(config.init_from, envs, config, run)
+    elif resume or config.init_from:
         if resume:
             model_path, stats_path, _ = latest_checkpoint(run)
         else:
             model_path, stats_path = Path(config.init_from) / "model.zip", Path(config.init_from) / "vecnormalize.pkl"
-            check_compatible(config.init_from, config)
         envs = VecNormalize.load(str(stats_path), envs)
         envs.training = True
         # hyperparameters come from config.yml, so a run can also be continued with changed ones
@@ -202,27 +276,7 @@ def train_tracker(
             model.tensorboard_log = str(run / "tensorboard")
     else:
         envs = VecNormalize(envs, norm_obs=True, norm_reward=False, gamma=config.gamma)
-        model = PPO(
-            "MlpPolicy",
-            envs,
-            learning_rate=learning_rate_schedule(config),
-            target_kl=config.target_kl,
-            n_steps=config.n_steps,
-            batch_size=config.batch_size,
-            n_epochs=config.n_epochs,
-            gamma=config.gamma,
-            gae_lambda=config.gae_lambda,
-            clip_range=config.clip_range,
-            policy_kwargs={
-                "net_arch": {"pi": config.net_arch, "vf": config.net_arch},
-                "log_std_init": config.log_std_init,
-                "activation_fn": torch.nn.ReLU,
-            },
-            tensorboard_log=str(run / "tensorboard"),
-            seed=config.seed,
-            device=config.device,
-            verbose=0,
-        )
+        model = new_model(envs, config, run)
     eval_env = VecNormalize(eval_env, norm_obs=True, norm_reward=False, training=False)
     callbacks = CallbackList(
         [
