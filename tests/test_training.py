@@ -108,8 +108,8 @@ def test_mismatched_policy_is_refused(tiny_run, tmp_path):
 
 def test_widened_policy_acts_as_before_and_normalises_new_inputs_like_the_nearest(tiny_run, tmp_path):
     """A policy without far frames, started on an observation with one: on the old inputs it acts and
-    values exactly as before whatever the new inputs hold, and the new inputs take the statistics of
-    the last near frame's block."""
+    values exactly as before whatever the new inputs hold, and the new inputs are normalised by the
+    statistics of the policy's own deterministic rollout."""
     import torch
 
     from hsn_sim.rl.train import make_vec_env, widened
@@ -121,11 +121,18 @@ def test_widened_policy_acts_as_before_and_normalises_new_inputs_like_the_neares
     old = TrackerPolicy.load(start)
     wide = TrackerConfig(**{**config.__dict__, "far_frames": [6], "init_from": str(start)})
     envs = make_vec_env(MotionLibrary.load(root / "lib.npz"), wide, 0, 1)
-    model, stats = widened(str(start), envs, wide, tmp_path)
+    model, stats = widened(str(start), envs, wide, tmp_path, warmup_steps=64)
     n = old.model.observation_space.shape[0]
     assert stats.observation_space.shape == (n + 315,)
-    assert np.array_equal(stats.obs_rms.mean[n:], old.normalizer.obs_rms.mean[n - 315 :])
     assert np.array_equal(stats.obs_rms.var[:n], old.normalizer.obs_rms.var)
+    replay, samples = make_vec_env(MotionLibrary.load(root / "lib.npz"), wide, 0, 1), []
+    obs = replay.reset()
+    for _ in range(64):
+        action, _ = old.model.predict(old.normalizer.normalize_obs(obs[:, :n]), deterministic=True)
+        obs, _, _, _ = replay.step(action)
+        samples.append(obs[:, n:])
+    assert np.allclose(stats.obs_rms.mean[n:], np.concatenate(samples).mean(axis=0))
+    assert np.allclose(stats.obs_rms.var[n:], np.concatenate(samples).var(axis=0))
     rng = np.random.default_rng(0)
     obs = rng.normal(size=(4, n + 315)).astype(np.float32)
     stats.training = False

@@ -11,8 +11,8 @@ Run folders follow rl-zoo3's layout, ``<log_folder>/ppo/Track-v0_<N>/``:
 learning-rate schedule (progress = steps / total steps) and its normalisation statistics.
 ``--init-from POLICY`` starts a new run from an exported policy's weights and statistics
 (fine-tuning); a policy trained without ``far_frames`` may start a run that observes them: the
-new inputs get zero weights, so it acts exactly as before until training finds a use for them
-(:func:`widened`). ``--controller-envs N`` makes N of the environments ``hsn_sim/ControlTrack-v0``
+new inputs get zero weights, so it acts exactly as before until training finds a use for them,
+and statistics from its own rollout (:func:`widened`). ``--controller-envs N`` makes N of the environments ``hsn_sim/ControlTrack-v0``
 (the controller's own loop, :mod:`hsn_sim.envs.control`, with the memory bank of the dataset
 cache); the evaluation then runs there too.
 Training uses one torch thread and a DummyVecEnv: on a small CPU machine a SubprocVecEnv's
@@ -37,7 +37,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from hsn_sim.envs.library import MotionLibrary
-from hsn_sim.envs.track import FRAME_BLOCK, check_far_frames
+from hsn_sim.envs.track import check_far_frames
 
 ENV_ID = "hsn_sim/Track-v0"
 CONTROLLER_ENV_ID = "hsn_sim/ControlTrack-v0"
@@ -180,24 +180,28 @@ def new_model(envs, config: TrackerConfig, run: Path) -> PPO:
     )
 
 
-def widened(policy_folder: str, envs, config: TrackerConfig, run: Path) -> tuple[PPO, VecNormalize]:
+def widened(policy_folder: str, envs, config: TrackerConfig, run: Path, warmup_steps: int = 4096) -> tuple[PPO, VecNormalize]:
     """A new model and statistics for ``envs`` from a policy whose observation is a prefix of theirs: the
     first layers' weights for the new inputs are zero (the policy and the value act exactly as before), and
-    the new inputs' normalisation starts from the statistics of the policy's last future frame's block (the
-    same quantities, a few frames nearer), so that they enter training on the right scale."""
+    the new inputs' normalisation starts from ``warmup_steps`` of the policy's own deterministic rollout in
+    ``envs`` (a far frame's differences to the simulation are many times a near frame's: normalised by the
+    near ones' statistics they would hit the clip bounds and their first updates would throw the policy)."""
     import pickle
 
     old = PPO.load(Path(policy_folder) / "model.zip", device=config.device)
     with open(Path(policy_folder) / "vecnormalize.pkl", "rb") as f:
         old_stats = pickle.load(f)
     n_old = old.observation_space.shape[0]
+    samples, obs = [], envs.reset()
+    for _ in range(max(warmup_steps // envs.num_envs, 1)):
+        action, _ = old.predict(old_stats.normalize_obs(obs[:, :n_old]), deterministic=True)
+        obs, _, _, _ = envs.step(action)
+        samples.append(obs[:, n_old:])
+    samples = np.concatenate(samples)
     envs = VecNormalize(envs, norm_obs=True, norm_reward=False, gamma=config.gamma, clip_obs=old_stats.clip_obs)
     n_new = envs.observation_space.shape[0]
-    block = FRAME_BLOCK
-    repeats = (n_new - n_old) // block
-    for name in ("mean", "var"):
-        old_values = getattr(old_stats.obs_rms, name)
-        setattr(envs.obs_rms, name, np.concatenate([old_values, np.tile(old_values[n_old - block :], repeats)]))
+    envs.obs_rms.mean = np.concatenate([old_stats.obs_rms.mean, samples.mean(axis=0)])
+    envs.obs_rms.var = np.concatenate([old_stats.obs_rms.var, samples.var(axis=0)])
     envs.obs_rms.count = old_stats.obs_rms.count
     model = new_model(envs, config, run)
     state = model.policy.state_dict()
