@@ -12,9 +12,9 @@ learning-rate schedule (progress = steps / total steps) and its normalisation st
 ``--init-from POLICY`` starts a new run from an exported policy's weights and statistics
 (fine-tuning); a policy trained without ``far_frames`` may start a run that observes them: the
 new inputs get zero weights, so it acts exactly as before until training finds a use for them,
-and statistics from its own rollout (:func:`widened`). ``--controller-envs N`` makes N of the environments ``hsn_sim/ControlTrack-v0``
-(the controller's own loop, :mod:`hsn_sim.envs.control`, with the memory bank of the dataset
-cache); the evaluation then runs there too.
+and statistics from its own rollout (:func:`widened`). ``--controller-envs N`` makes N of the
+environments ``hsn_sim/ControlTrack-v0`` (the controller's own loop, :mod:`hsn_sim.envs.control`,
+with the memory bank of the dataset cache); the evaluation then runs there too.
 Training uses one torch thread and a DummyVecEnv: on a small CPU machine a SubprocVecEnv's
 pipe round trips cost more than they save.
 """
