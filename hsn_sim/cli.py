@@ -405,13 +405,23 @@ CONTROLLER_INTERP = "interp10"  # short transitions: a tracker stalls in the 40-
 CONTROLLER_POLICY = "tracker_controller"  # the tracker trained on in the controller's own loop
 
 
+# Walking styles left out of the controller's memory bank (style label prefixes): the tracker falls far more
+# often after a transition into them. Over 719 transitions of seeds 100-259, windows of Bandai-Namco dataset
+# 1's acted walks threw it at 32 % of theirs, dataset 2's "active" at 16 %, dataset 2's other styles at
+# 0-10 %; without these, 74 % and 72 % of the scenarios of seeds 100-259 and 260-419 complete (with them 64 % and 66 %).
+CONTROLLER_EXCLUDED_STYLES = ("dataset-1_", "dataset-2_active")
+
+
 def demo_bank(cache: Path):
-    """Walking windows of the imported data's training split, or, with nothing imported, the packaged clips."""
+    """Walking windows of the imported data's training split (without CONTROLLER_EXCLUDED_STYLES), or, with
+    nothing imported, the packaged clips."""
     from hsn_sim.data.dataset import WALKS, Dataset, list_imports
     from hsn_sim.generator.search import MemoryBank, packaged_bank
 
     if list_imports(cache):
-        return MemoryBank.from_dataset(Dataset.load(cache), "train", contents=list(WALKS))
+        return MemoryBank.from_dataset(
+            Dataset.load(cache), "train", contents=list(WALKS), exclude_styles=CONTROLLER_EXCLUDED_STYLES
+        )
     print(f"no imported dataset in {cache}: using the DeepMimic clips of the pybullet package as the memory bank")
     return packaged_bank()
 

@@ -147,6 +147,26 @@ def test_random_goals_turn_at_most_a_right_angle(bank):
         check_goals([[1, 2], [np.nan, 0]])
 
 
+def test_bank_leaves_out_the_excluded_styles(dataset):
+    """Walks without dataset 1's styles and dataset 2's "active": the training split's full-length walking
+    windows every 30 frames of every other clip, counted by hand from the clips' lengths."""
+    bank = MemoryBank.from_dataset(dataset, "train", contents=["walk"], exclude_styles=("dataset-1_", "dataset-2_active"))
+    styles = {bank.label(i, "style") for i in range(len(bank))}
+    assert styles and not any(s.startswith("dataset-1_") or s == "dataset-2_active" for s in styles)
+    expected = sum(
+        (c.frames - 120) // 30 + 1
+        for c in dataset.clips
+        if c.split == "train"
+        and (c.content or "").endswith("_walk")
+        and not (c.style or "").startswith(("dataset-1_", "dataset-2_active"))
+        and c.frames >= 120
+        and not c.loop
+    )
+    assert len(bank) == expected
+    everything = MemoryBank.from_dataset(dataset, "train", contents=["walk"])
+    assert {"dataset-2_active", "dataset-1_sad"} <= {everything.label(i, "style") for i in range(len(everything))}
+
+
 def test_empty_bank_is_refused(dataset):
     with pytest.raises(ValueError, match="memory bank .* is empty"):
         MemoryBank(dataset, [], name="nothing")

@@ -81,16 +81,29 @@ class MemoryBank:
 
     @classmethod
     def from_dataset(
-        cls, dataset: Dataset, split: str | None = "train", length: int = 120, stride: int = 30, contents: list[str] | None = None
+        cls,
+        dataset: Dataset,
+        split: str | None = "train",
+        length: int = 120,
+        stride: int = 30,
+        contents: list[str] | None = None,
+        exclude_styles: tuple[str, ...] = (),
     ) -> MemoryBank:
-        """Full-length windows of a split (optionally only clips whose content ends with one of ``contents``)."""
+        """Full-length windows of a split (optionally only clips whose content ends with one of ``contents``,
+        and none whose style label starts with one of ``exclude_styles``)."""
+
+        def wanted(clip) -> bool:
+            if contents is not None and not any((clip.content or "").endswith("_" + c) for c in contents):
+                return False
+            return not (clip.style or "").startswith(tuple(exclude_styles))
+
         windows = [
             w
             for w in dataset.windows(split, length=length, stride=stride)
-            if w.length == length
-            and (contents is None or any((dataset.clips[w.clip].content or "").endswith("_" + c) for c in contents))
+            if w.length == length and wanted(dataset.clips[w.clip])
         ]
-        return cls(dataset, windows, name=f"{split or 'all'}{'/' + ','.join(contents) if contents else ''}")
+        name = f"{split or 'all'}{'/' + ','.join(contents) if contents else ''}{' without ' + ','.join(exclude_styles) if exclude_styles else ''}"
+        return cls(dataset, windows, name=name)
 
     def _displacements(self) -> tuple[np.ndarray, np.ndarray]:
         """Distance and direction (in the window's canonical frame) of each window's root displacement."""
