@@ -406,9 +406,10 @@ CONTROLLER_POLICY = "tracker_controller"  # the tracker trained on in the contro
 
 
 # Walking styles left out of the controller's memory bank (style label prefixes): the tracker falls far more
-# often after a transition into them. Over 719 transitions of seeds 100-259, windows of Bandai-Namco dataset
+# often after a transition into them. Over 719 transitions of seeds 100-179, windows of Bandai-Namco dataset
 # 1's acted walks threw it at 32 % of theirs, dataset 2's "active" at 16 %, dataset 2's other styles at
-# 0-10 %; without these, 74 % and 72 % of the scenarios of seeds 100-259 and 260-419 complete (with them 64 % and 66 %).
+# 0-10 %; without these, 74 % and 72 % of the scenarios of seeds 100-259 and 260-419 complete (with them
+# 64 % and 66 %; see the controller tracker's model card).
 CONTROLLER_EXCLUDED_STYLES = ("dataset-1_", "dataset-2_active")
 
 

@@ -19,8 +19,10 @@ it facing within 5 degrees of where the motion before it ends facing; the rest o
 60 degrees, the window's path is bent by, evenly along it (``search.bent``). A transition that
 turns the body at once is where a tracker falls: with 25-30 degrees at the seam about 40 % of the
 transitions threw the simulated character, with under 5 degrees 5 % (see the controller's model
-card). A window that misses its goal by more than 0.3 m is followed by one that turns to the goal
-in full.
+card). A window that misses its goal by more than 0.4 m is followed by one that may turn up to 30
+degrees at its seam and bends for the rest (turning to the goal in full at the seam threw the
+character in about a quarter of such retries; with both, 77-79 % of the controller's scenarios
+complete instead of 72-74 %, see its model card).
 
 Goal mode after motion is motion matching: the window is chosen to begin the way the motion ends
 (pose and joint velocities), so its frame 0 is put where the motion ends and it is played from
@@ -42,10 +44,10 @@ from hsn_sim.generator.style import StyleModel
 from hsn_sim.motion import FPS, Motion, facing_directions
 
 MAX_TRANSITION_TURN = np.radians(5.0)  # goal mode: the most a transition turns the character
-MISSED_GOAL_TURN = np.pi  # goal mode: how far the window after a missed goal may turn at its seam
+MISSED_GOAL_TURN = np.radians(30.0)  # goal mode: how far the window after a missed goal may turn at its seam
 MAX_BEND = np.radians(60.0)  # goal mode: the most a window's path is bent by (search.bent)
 MAX_SEGMENTS_PER_GOAL = 3  # goal mode: windows placed until one ends within GOAL_TOLERANCE of the goal
-GOAL_TOLERANCE = 0.3  # m
+GOAL_TOLERANCE = 0.4  # m: within the controller's 0.5 m goal radius, by the reference's usual tracking error
 
 
 def _window_start(here: np.ndarray, across: float, goal: np.ndarray, gap: float, heading: float):
@@ -112,7 +114,7 @@ class HierarchicalGenerator:
         placements = []
         for goal in self._expand(here, goals) if goal_mode else goals:
             for attempt in range(MAX_SEGMENTS_PER_GOAL if goal_mode else 1):  # goal mode: until the goal is reached
-                limit = MAX_TRANSITION_TURN if attempt == 0 else MISSED_GOAL_TURN  # a missed goal is turned to in full
+                limit = MAX_TRANSITION_TURN if attempt == 0 else MISSED_GOAL_TURN  # a missed goal: a sharper seam
                 to_goal = goal - here
                 heading = float(np.arctan2(to_goal[1], to_goal[0])) if np.linalg.norm(to_goal) > 1e-6 else 0.0
                 fx, fy = facing_directions(last[None])[0]
