@@ -186,11 +186,10 @@ def widened(policy_folder: str, envs, config: TrackerConfig, run: Path, warmup_s
     the new inputs' normalisation starts from ``warmup_steps`` of the policy's own deterministic rollout in
     ``envs`` (a far frame's differences to the simulation are many times a near frame's: normalised by the
     near ones' statistics they would hit the clip bounds and their first updates would throw the policy)."""
-    import pickle
+    from hsn_sim.rl.policy import TrackerPolicy
 
-    old = PPO.load(Path(policy_folder) / "model.zip", device=config.device)
-    with open(Path(policy_folder) / "vecnormalize.pkl", "rb") as f:
-        old_stats = pickle.load(f)
+    policy = TrackerPolicy.load(policy_folder, device=config.device)
+    old, old_stats = policy.model, policy.normalizer
     n_old = old.observation_space.shape[0]
     samples, obs = [], envs.reset()
     for _ in range(max(warmup_steps // envs.num_envs, 1)):
