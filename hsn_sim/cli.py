@@ -461,7 +461,7 @@ def cmd_demo(args) -> int:
         style=style,
         seed=args.seed,
         duration=args.duration,
-        config=ControllerConfig(reset_on_fall=args.reset_on_fall),
+        config=ControllerConfig(reset_on_fall=args.reset_on_fall, **({"rewind_seconds": 0.0} if args.no_rewind else {})),
     )
     if args.headless:
         summary = controller.run(args.duration)
@@ -681,6 +681,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--camera", default="track", help="track or fixed")
     p.add_argument("--reset-on-fall", action="store_true", help="put a fallen character back onto the reference")
+    p.add_argument(
+        "--no-rewind", action="store_true", help="keep every fall instead of rewinding and replanning (see hsn_sim.controller)"
+    )
     p.add_argument("--cache")
     p.set_defaults(func=cmd_demo)
 

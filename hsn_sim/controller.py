@@ -15,8 +15,19 @@ Each 30 Hz step the controller
 New goals may arrive at any time (:meth:`Controller.set_goals`, :meth:`Controller.add_goal`): the
 buffer is cut a few frames after the playhead (the frames the policy already looks at stay) and
 replanned from there, so the reference stays continuous. When the reference has reached the last
-goal it holds its final pose. A fall (a body other than the feet touching the ground) is counted;
-with ``reset_on_fall`` the character is put back onto the reference and continues.
+goal it holds its final pose.
+
+A fall (a body other than the feet touching the ground) is undone: the controller keeps a snapshot
+of itself at every step of the last ``history_seconds`` (3 s), rewinds ``rewind_seconds`` (1.5 s),
+cuts the reference there as for a goal change and replans with another seed; a fall that comes
+back within a second is a retry of the same one, rewound 0.5 s further each time, and after
+``rewind_tries`` (4) it is kept; so is a fall after the last goal (a replan would hold the same
+final pose). Whoever shows the motion live shows it ``history_seconds``
+behind the simulation (:mod:`hsn_sim.viz.demo`), so that what it shows is never taken back; what
+the log and the summary hold is the motion kept. A fall kept is counted; with ``reset_on_fall`` the
+character is put back onto the reference and continues. Without a policy of its own (training in
+the loop, :mod:`hsn_sim.envs.control`) the controller does not rewind: there the falls are what
+the policy learns from.
 
 A goal farther than ``MAX_GOAL_DISTANCE`` from the previous one, or a goal list whose path cannot
 be walked within the duration at ``REACH_SPEED``, is refused up front.
@@ -25,12 +36,13 @@ be walked within the duration at ``REACH_SPEED``, is refused up front.
 from __future__ import annotations
 
 import time
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from hsn_sim.envs.library import CLIP_FIELDS, Clip, MotionLibrary, make_clip
-from hsn_sim.envs.track import CONTROL_HZ, TrackingEnv
+from hsn_sim.envs.track import CONTROL_HZ, EnvState, TrackingEnv
 from hsn_sim.generator.hierarchical import HierarchicalGenerator
 from hsn_sim.motion import Motion, facing_directions
 from hsn_sim.sim.ik import Retargeter
@@ -40,6 +52,7 @@ from hsn_sim.sim.reference import ReferenceTrajectory
 MAX_GOAL_DISTANCE = 50.0  # m
 PLAN_REACH = 6.0  # m: a farther goal is planned towards in legs of this length (bounds a plan's latency)
 REACH_SPEED = 1.5  # m/s: a brisk walk, the pace a goal list must be reachable at within the duration
+SAME_FALL_SECONDS = 1.0  # a fall this soon after the last one (or before it) is a retry of that one
 
 
 @dataclass
@@ -52,6 +65,14 @@ class ControllerConfig:
     recentre_rate: float = 0.1  # share of the pelvis's horizontal drift from the reference taken out per step
     recentre_dead_zone: float = 0.05  # m of drift left alone
     refine_ik: bool = False  # mink refinement of limit-clipped frames: 1.7 vs 2.7 mm mean residual, but ~5x slower
+    rewind_seconds: float = 1.5  # how far a fall rewinds the simulation before replanning (0: falls are not undone)
+    rewind_growth: float = 0.5  # s further back for each retry of the same fall
+    rewind_tries: int = 4  # rewinds of one fall before it is kept
+
+    @property
+    def history_seconds(self) -> float:
+        """How far back the controller can rewind: how far behind the simulation a live display must be."""
+        return self.rewind_seconds + (self.rewind_tries - 1) * self.rewind_growth if self.rewind_seconds > 0 else 0.0
 
 
 @dataclass
@@ -60,9 +81,28 @@ class ControllerLog:
     reference_frame: list = field(default_factory=list)
     body_error: list = field(default_factory=list)
     plan_seconds: list = field(default_factory=list)
-    falls: int = 0
+    falls: int = 0  # falls kept
+    rewinds: int = 0  # falls undone by rewinding
     underruns: int = 0
     physics_errors: list = field(default_factory=list)
+
+
+@dataclass
+class Snapshot:
+    """The controller at the start of a step (:meth:`Controller.restore`). The reference buffer is not
+    copied: frames appended later are cut off, and the recentring of the frames ahead is undone."""
+
+    env: EnvState
+    obs: np.ndarray
+    buffer_frames: int
+    reached: list
+    closest: list
+    planned_goals: int
+    rng: dict
+    logged: tuple[int, int, int]  # lengths of the log's qpos (and reference_frame), body_error, physics_errors
+    falls: int
+    underruns: int
+    shift: tuple[int, float, float] | None = None  # the recentring this step made: first frame, dx, dy
 
 
 def check_goal_list(start_xy: np.ndarray, goals: np.ndarray, duration: float | None) -> np.ndarray:
@@ -138,7 +178,12 @@ class Controller:
         self.horizon = max((self.future_frames, *far_frames))  # the farthest reference frame the policy observes
         self.style = style
         self.config = config or ControllerConfig()
+        self.seed = seed
         self.rng = np.random.default_rng(seed)
+        self.rewinding = policy is not None and self.config.rewind_seconds > 0
+        self.history: deque[Snapshot] = deque(maxlen=int(round(self.config.history_seconds * CONTROL_HZ)))
+        self._last_fall: int | None = None  # log length at the last fall, for telling a retry from a new fall
+        self._fall_retries = 0
         self.humanoid = load_humanoid()
         self.retargeter = Retargeter(self.humanoid)
         if start is None:  # the first frames of a random walking window of the bank
@@ -224,7 +269,13 @@ class Controller:
         self.goals = np.concatenate([self.goals[done], new]) if done else new
         self.reached = [self.reached[k] for k in done] + [None] * len(new)
         self.closest = [self.closest[k] for k in done] + [np.inf] * len(new)
-        self.planned_goals = len(done)
+        self.history.clear()  # the steps before are kept: a rewind would bring the old goals back
+        self._replan()
+
+    def _replan(self) -> None:
+        """Cut the buffer a few frames after the playhead (the frames the policy looks at stay) and plan
+        from there towards the goals not reached yet."""
+        self.planned_goals = sum(t is not None for t in self.reached)  # reached in order
         self._truncate(self.frame + self.horizon + self.config.keep_after_replan)
         self._ensure_buffer()
 
@@ -232,21 +283,93 @@ class Controller:
         pending = [g for g, t in zip(self.goals, self.reached, strict=True) if t is None]
         self.set_goals(np.vstack([*pending, np.asarray(xy, dtype=float)[None]]) if pending else np.asarray(xy, dtype=float)[None])
 
-    def _recentre(self, qpos: np.ndarray) -> None:
+    def _recentre(self, qpos: np.ndarray) -> tuple[int, float, float] | None:
         """Carry the reference ahead of the playhead towards the character's horizontal position, so that a
         drifting character is not pulled back by targets it has fallen behind (the goals stay where they are:
-        the next plan starts from the moved reference)."""
+        the next plan starts from the moved reference). Returns the shift made, if any."""
         drift = qpos[:2] - self.clip.qpos[self.frame, :2]
         size = np.linalg.norm(drift)
         if size <= self.config.recentre_dead_zone:
-            return
+            return None
         sx, sy = self.config.recentre_rate * drift * (1.0 - self.config.recentre_dead_zone / size)
-        ahead = slice(self.frame + 1, None)
+        self._shift_from(self.frame + 1, float(sx), float(sy))
+        return self.frame + 1, float(sx), float(sy)
+
+    def _shift_from(self, first: int, sx: float, sy: float) -> None:
+        ahead = slice(first, None)
         # one scalar per axis: numpy adds a length-2 vector over a strided last axis several times slower
         for axis, shift in ((0, sx), (1, sy)):
             self.clip.qpos[ahead, axis] += shift
             self.clip.body_pos[ahead, :, axis] += shift
             self.positions[ahead, :, axis] += shift
+
+    # --- rewinding ---
+    def _snapshot(self) -> Snapshot:
+        return Snapshot(
+            env=self.env.save_state(),
+            obs=self.obs,  # replaced, never changed in place
+            buffer_frames=len(self.positions),
+            reached=list(self.reached),
+            closest=list(self.closest),
+            planned_goals=self.planned_goals,
+            rng=self.rng.bit_generator.state,
+            logged=(len(self.log.qpos), len(self.log.body_error), len(self.log.physics_errors)),
+            falls=self.log.falls,
+            underruns=self.log.underruns,
+        )
+
+    def restore(self, steps_back: int) -> None:
+        """Put the controller back exactly as it was ``steps_back`` steps ago (at most ``len(self.history)``;
+        the log drops those steps, the planning latencies stay)."""
+        if not 1 <= steps_back <= len(self.history):
+            raise ValueError(f"can rewind 1 to {len(self.history)} steps, not {steps_back}")
+        undone = [self.history.pop() for _ in range(steps_back)]  # newest first
+        snap = undone[-1]
+        self._truncate(snap.buffer_frames)
+        for s in undone:
+            if s.shift is not None:
+                first, sx, sy = s.shift
+                self._shift_from(first, -sx, -sy)
+        self.env.restore_state(snap.env)
+        self.frame, self.obs = snap.env.frame, snap.obs
+        self.reached, self.closest, self.planned_goals = list(snap.reached), list(snap.closest), snap.planned_goals
+        self.rng.bit_generator.state = snap.rng
+        n_qpos, n_error, n_physics = snap.logged
+        del self.log.qpos[n_qpos:], self.log.reference_frame[n_qpos:]
+        del self.log.body_error[n_error:], self.log.physics_errors[n_physics:]
+        self.log.falls, self.log.underruns = snap.falls, snap.underruns
+
+    def _undo_fall(self) -> bool:
+        """Rewind past the fall just made and replan with another seed; False when this fall has had its tries."""
+        n, cfg = len(self.log.qpos), self.config
+        same = self._last_fall is not None and n < self._last_fall + SAME_FALL_SECONDS * CONTROL_HZ
+        self._fall_retries = self._fall_retries + 1 if same else 0
+        self._last_fall = max(n, self._last_fall) if same else n
+        back = min(int(round((cfg.rewind_seconds + self._fall_retries * cfg.rewind_growth) * CONTROL_HZ)), len(self.history))
+        if self._fall_retries >= cfg.rewind_tries or back == 0:
+            return False
+        if all(t is not None for t in self.history[-back].reached):
+            return False  # every goal reached by then: the replan would hold the same final pose again
+        self.restore(back)
+        self.log.rewinds += 1
+        self.rng = np.random.default_rng([self.seed, self.log.rewinds])  # another plan than the one that fell
+        self._replan()
+        return True
+
+    def reset_onto_reference(self) -> None:
+        """Put the character onto the reference at the playhead (after a fall, or from the viewer)."""
+        self.history.clear()  # a rewind past a reset would undo it
+        self.obs, _ = self.env.reset(options={"clip": 0, "frame": min(self.frame, len(self.clip) - 2)})
+
+    # --- what was shown at a step of the log ---
+    def reference_at(self, step: int) -> np.ndarray:
+        """(bodies, 3) reference body positions the character tracked at log step ``step``."""
+        return self.clip.body_pos[min(self.log.reference_frame[step], len(self.clip) - 1)]
+
+    def pending_goals_at(self, step: int) -> list[np.ndarray]:
+        """The goals not reached yet after log step ``step``."""
+        t = (step + 1) / CONTROL_HZ
+        return [g for g, r in zip(self.goals, self.reached, strict=True) if r is None or r > t + 1e-9]
 
     @property
     def done(self) -> bool:
@@ -265,8 +388,10 @@ class Controller:
 
     # --- stepping ---
     def step(self, action: np.ndarray | None = None) -> dict:
-        """One 30 Hz step, with the policy's action or the given one; returns whether the character fell,
-        the tracking reward and the environment's info."""
+        """One 30 Hz step, with the policy's action or the given one; returns whether the character fell
+        (a fall undone is reported as ``rewound`` instead), the tracking reward and the environment's info."""
+        if self.rewinding:
+            self.history.append(self._snapshot())
         self._ensure_buffer()
         if self.frame + self.horizon >= len(self.clip):
             if self.planned_goals < len(self.goals):
@@ -279,7 +404,9 @@ class Controller:
         self.obs, reward, terminated, _, info = self.env.step(action)
         self.frame = self.env.frame
         qpos = self.env.data.qpos.copy()
-        self._recentre(qpos)
+        shift = self._recentre(qpos)
+        if self.rewinding:
+            self.history[-1].shift = shift
         self.log.qpos.append(qpos)
         self.log.reference_frame.append(self.frame)
         if "physics_error" in info:
@@ -287,10 +414,6 @@ class Controller:
         else:
             self.log.body_error.append(info["body_error"])
         fell = info.get("fell", False) or "physics_error" in info
-        if fell:
-            self.log.falls += 1
-            if self.config.reset_on_fall:
-                self.obs, _ = self.env.reset(options={"clip": 0, "frame": min(self.frame, len(self.clip) - 2)})
         t = len(self.log.qpos) / CONTROL_HZ
         for k, goal in enumerate(self.goals):
             if self.reached[k] is None:
@@ -298,16 +421,27 @@ class Controller:
                 self.closest[k] = min(self.closest[k], dist)
                 if dist < self.config.goal_radius and all(r is not None for r in self.reached[:k]):
                     self.reached[k] = t
-        return {"fell": fell, "terminated": terminated, "time": t, "reward": reward, "info": info}
+        rewound = fell and self.rewinding and self._undo_fall()
+        if fell and not rewound:
+            self.log.falls += 1
+            if self.config.reset_on_fall:
+                self.reset_onto_reference()
+        return {
+            "fell": fell and not rewound,
+            "rewound": rewound,
+            "terminated": terminated,
+            "time": t,
+            "reward": reward,
+            "info": info,
+        }
 
-    def run(self, duration: float | None = None, stop_when_done: bool = True, stop_on_fall: bool = True, on_step=None) -> dict:
-        """Step until the duration passes (or every goal is reached, or a fall without reset); returns the summary."""
+    def run(self, duration: float | None = None, stop_when_done: bool = True, stop_on_fall: bool = True) -> dict:
+        """Step until the log holds the duration (or every goal is reached, or a fall is kept without reset);
+        returns the summary."""
         duration = duration or self.duration or 60.0
         began = time.perf_counter()
-        for _ in range(int(round(duration * CONTROL_HZ))):
+        while len(self.log.qpos) < int(round(duration * CONTROL_HZ)):  # rewinds take steps back
             result = self.step()
-            if on_step is not None:
-                on_step(self)
             if (stop_when_done and self.done) or (result["fell"] and stop_on_fall and not self.config.reset_on_fall):
                 break
         return self.summary(time.perf_counter() - began)
@@ -334,6 +468,7 @@ class Controller:
             ],
             "all_goals_reached": self.done,
             "falls": self.log.falls,
+            "rewinds": self.log.rewinds,
             "physics_errors": self.log.physics_errors,
             "simulated_seconds": sim_seconds,
             "wall_seconds": wall_seconds,

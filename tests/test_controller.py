@@ -107,8 +107,9 @@ def test_scenarios_follow_their_rules():
 
 def test_a_given_action_drives_the_same_loop(generator):
     goals = [[2.5, 0.0]]
-    with_policy = Controller(generator, ZeroPolicy(), goals=goals, seed=3)
+    with_policy = Controller(generator, ZeroPolicy(), goals=goals, seed=3, config=ControllerConfig(rewind_seconds=0.0))
     without = Controller(generator, None, goals=goals, seed=3)
+    assert not without.rewinding  # training in the loop: the falls are what the policy learns from
     for _ in range(40):
         a = with_policy.step()
         b = without.step(np.zeros(35))
@@ -140,3 +141,107 @@ def test_a_far_goal_is_planned_in_legs(generator):
         c.step()
     assert len(c.log.plan_seconds) >= 3  # 15 m in legs of at most 6 m
     assert np.linalg.norm(c.positions[:, 0, :2] - goal, axis=1).min() < 0.5
+
+
+# --- rewinding a fall, with the shipped tracker and generator (they walk; the tests shove) ---
+@pytest.fixture(scope="module")
+def shipped(imported):
+    from hsn_sim.cli import CONTROLLER_POLICY, controller_generator
+    from hsn_sim.paths import policies_dir
+    from hsn_sim.rl.policy import TrackerPolicy
+
+    return controller_generator(imported[0]), TrackerPolicy.load(policies_dir() / CONTROLLER_POLICY)
+
+
+class Shove:
+    """The shipped tracker until the log holds ``at`` steps, then every servo to the end of its range (the
+    character collapses); with ``once``, only until the controller has rewound once."""
+
+    def __init__(self, policy, at: int, once: bool = False):
+        self.policy, self.at, self.once, self.controller = policy, at, once, None
+        self.future_frames, self.far_frames = policy.future_frames, policy.far_frames
+
+    def act(self, obs, deterministic=True):
+        c = self.controller
+        shove = len(c.log.qpos) >= self.at and not (self.once and c.log.rewinds)
+        return np.ones(35, np.float32) if shove else self.policy.act(obs)
+
+
+def shoved(shipped, at: int, once: bool = False, goals=((3.0, 0.0), (5.0, 3.0))):
+    generator, policy = shipped
+    shove = Shove(policy, at, once)
+    c = Controller(generator, shove, goals=goals, seed=0)
+    shove.controller = c
+    rewinds = []
+    restore = c.restore
+    c.restore = lambda back: (rewinds.append(back), restore(back))[1]
+    return c, rewinds
+
+
+def touches_ground(c: Controller, qpos: np.ndarray) -> bool:
+    import mujoco
+
+    env = c.env
+    d = mujoco.MjData(env.model)
+    d.qpos[:] = qpos
+    mujoco.mj_forward(env.model, d)
+    geoms = d.contact.geom[: d.ncon]
+    other = np.where(geoms[:, 0] == env.floor, geoms[:, 1], np.where(geoms[:, 1] == env.floor, geoms[:, 0], -1))
+    return bool(np.any(~env.allowed_ground[other[other >= 0]]))
+
+
+def test_restore_puts_the_controller_back_exactly(shipped):
+    c, _ = shoved(shipped, at=10**6, goals=((4.0, 0.0), (8.0, 2.0), (10.0, 6.0)))
+    for _ in range(30):
+        c.step()
+    qpos, obs, buffer = c.env.data.qpos.copy(), c.obs.copy(), c.positions.copy()
+    reference = c.clip.qpos.copy()
+    for _ in range(90):  # recentring moves the frames ahead, and plans are appended
+        c.step()
+    first_run = np.array(c.log.qpos[30:])
+    assert len(c.positions) > len(buffer)
+    c.restore(90)
+    assert len(c.log.qpos) == len(c.log.reference_frame) == 30
+    np.testing.assert_array_equal(c.env.data.qpos, qpos)
+    np.testing.assert_array_equal(c.obs, obs)
+    np.testing.assert_allclose(c.positions, buffer, atol=1e-12)
+    np.testing.assert_allclose(c.clip.qpos, reference, atol=1e-12)
+    for _ in range(90):  # the same random state: the same plans and the same motion again
+        c.step()
+    np.testing.assert_allclose(np.array(c.log.qpos[30:]), first_run, atol=1e-8)
+    with pytest.raises(ValueError, match="can rewind 1 to 90 steps, not 91"):
+        c.restore(91)
+
+
+def test_a_fall_undone_leaves_no_trace_in_the_kept_motion(shipped):
+    c, rewinds = shoved(shipped, at=100, once=True)
+    summary = c.run(6.0, stop_when_done=False)
+    assert rewinds == [45]  # 1.5 s at 30 Hz
+    assert summary["rewinds"] == 1 and summary["falls"] == 0
+    assert summary["simulated_seconds"] == pytest.approx(6.0)
+    assert not any(touches_ground(c, q) for q in c.log.qpos)
+    assert len(c.log.body_error) == len(c.log.qpos)
+
+
+def test_a_fall_that_comes_back_is_rewound_further_then_kept(shipped):
+    c, rewinds = shoved(shipped, at=100)
+    summary = c.run(10.0, stop_when_done=False)
+    cfg = c.config
+    assert summary["rewinds"] == len(rewinds) == cfg.rewind_tries == 4
+    assert summary["falls"] == 1
+    # 1.5 s, then 0.5 s further each time, never past the oldest step kept (3 s behind the front)
+    assert rewinds[:2] == [45, 60]
+    assert all(back <= 45 + 15 * k for k, back in enumerate(rewinds))
+    assert touches_ground(c, c.log.qpos[-1])  # the run stops at the fall kept
+    assert not any(touches_ground(c, q) for q in c.log.qpos[:-5])
+
+
+def test_pending_goals_follow_the_times_reached(shipped):
+    generator, policy = shipped
+    c = Controller(generator, policy, goals=[[1.5, 0.0], [3.0, 0.0]], seed=0)
+    c.run(8.0)
+    assert c.done
+    for step in range(len(c.log.qpos)):
+        expected = [g for g, t in zip(c.goals, c.reached, strict=True) if (step + 1) / 30 < t - 1e-9]
+        np.testing.assert_array_equal(c.pending_goals_at(step), expected)
+    assert len(c.pending_goals_at(0)) == 2 and len(c.pending_goals_at(len(c.log.qpos) - 1)) == 0

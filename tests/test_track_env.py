@@ -59,6 +59,23 @@ def test_same_seed_same_rollout(library):
     assert not np.array_equal(rollout(3), rollout(4))
 
 
+def test_a_restored_state_steps_exactly_as_before(library):
+    env = make(library).unwrapped
+    env.reset(seed=0, options={"clip": 0, "frame": 0})
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-0.3, 0.3, size=(20, 35))
+    for a in actions[:5]:
+        env.step(a)
+    saved = env.save_state()
+    first = [env.step(a)[:2] for a in actions[5:]]
+    env.restore_state(saved)
+    assert env.frame == 5
+    again = [env.step(a)[:2] for a in actions[5:]]
+    for (obs, reward), (obs2, reward2) in zip(first, again, strict=True):
+        np.testing.assert_array_equal(obs, obs2)
+        assert reward == reward2
+
+
 def test_reward_is_the_weighted_sum_of_its_terms(library):
     env = make(library)
     env.reset(seed=0)

@@ -103,6 +103,17 @@ def _heading(rot: np.ndarray) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
+PHYSICS_STATE = mujoco.mjtState.mjSTATE_INTEGRATION  # all that mj_step reads: positions, velocities, controls, warm start
+
+
+@dataclass(frozen=True)
+class EnvState:
+    physics: np.ndarray
+    clip_index: int
+    frame: int
+    warnings: int
+
+
 class TrackingEnv(gym.Env):
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": CONTROL_HZ}
 
@@ -229,6 +240,18 @@ class TrackingEnv(gym.Env):
         return self._observation(), reward, terminated, truncated, info
 
     # --- state ---
+    def save_state(self) -> EnvState:
+        """Everything the next step depends on besides the library (the controller rewinds with it)."""
+        physics = np.empty(mujoco.mj_stateSize(self.model, PHYSICS_STATE))
+        mujoco.mj_getState(self.model, self.data, physics, PHYSICS_STATE)
+        return EnvState(physics, self.clip_index, self.frame, self._warnings)
+
+    def restore_state(self, state: EnvState) -> None:
+        mujoco.mj_setState(self.model, self.data, state.physics, PHYSICS_STATE)
+        mujoco.mj_forward(self.model, self.data)
+        self.clip_index, self.frame, self._warnings = state.clip_index, state.frame, state.warnings
+        self._update_state()
+
     def _warning_count(self) -> int:
         return int(self.data.warning.number.sum())
 

@@ -17,31 +17,24 @@ from hsn_sim.envs.track import CONTROL_HZ
 from hsn_sim.viz.render import NoDisplayError, OffscreenRenderer, VideoSettings, add_ghost, has_display
 
 
-def _pending_goals(controller) -> list[np.ndarray]:
-    return [np.array([g[0], g[1], 0.005]) for g, t in zip(controller.goals, controller.reached, strict=True) if t is None]
-
-
-def _reference_joints(controller) -> np.ndarray:
-    return controller.clip.body_pos[min(controller.frame, len(controller.clip) - 1)]
+def _markers(controller, step: int) -> list[np.ndarray]:
+    return [np.array([g[0], g[1], 0.005]) for g in controller.pending_goals_at(step)]
 
 
 def record_video(
     controller, path: str | Path, duration: float, settings: VideoSettings | None = None, ghost: bool = True
 ) -> dict:
-    """Run the controller for ``duration`` seconds, rendering every control step; returns the summary."""
+    """Run the controller for ``duration`` seconds, then render every control step of the motion it kept
+    (falls it rewound are not in it); returns the summary."""
     import imageio.v2 as imageio
 
+    summary = controller.run(duration, stop_when_done=False)
     renderer = OffscreenRenderer(settings or VideoSettings())
-    frames = []
-
-    def capture(c):
-        frames.append(renderer.frame(c.env.data.qpos, _reference_joints(c) if ghost else None, markers=_pending_goals(c)))
-
     try:
-        summary = controller.run(duration, stop_when_done=False, on_step=capture)
         with imageio.get_writer(path, fps=CONTROL_HZ, codec="libx264", quality=7, macro_block_size=16) as writer:
-            for f in frames:
-                writer.append_data(f)
+            for step, qpos in enumerate(controller.log.qpos):
+                reference = controller.reference_at(step) if ghost else None
+                writer.append_data(renderer.frame(qpos, reference, markers=_markers(controller, step)))
     finally:
         renderer.close()
     summary["video"] = str(path)
@@ -49,29 +42,37 @@ def record_video(
 
 
 def run_viewer(controller, duration: float) -> dict:
-    """The interactive viewer at real time (needs a display)."""
+    """The interactive viewer at real time (needs a display). It shows the simulation
+    ``history_seconds`` behind its front, so that a fall the controller rewinds is never on screen; a
+    key that changes the run (R, N, M) first rewinds the simulation to the step on screen."""
     if not has_display():
         raise NoDisplayError("no display (DISPLAY is not set); render a video instead with --video out.mp4")
     import mujoco
     import mujoco.viewer
 
-    state = {"paused": False, "ghost": True}
+    model, log = controller.env.model, controller.log
+    delay = int(round(controller.config.history_seconds * CONTROL_HZ)) if controller.rewinding else 0
+    total = int(round(duration * CONTROL_HZ))
+    shown = mujoco.MjData(model)  # the step on screen, behind the simulation's front
+    state = {"paused": False, "ghost": True, "step": 0}
+    keys: list[int] = []  # pressed in the viewer's thread, handled in the loop below
 
-    def on_key(key: int) -> None:
+    def handle(key: int) -> None:
         if key == ord(" "):
             state["paused"] = not state["paused"]
         elif key == ord("G"):
             state["ghost"] = not state["ghost"]
-        elif key == ord("R"):
-            controller.obs, _ = controller.env.reset(
-                options={"clip": 0, "frame": min(controller.frame, len(controller.clip) - 2)}
-            )
-        elif key in (ord("N"), ord("M")):
+        elif key in (ord("R"), ord("N"), ord("M")):
+            ahead = min(len(log.qpos) - state["step"], len(controller.history))
+            if ahead > 0:
+                controller.restore(ahead)
+            if key == ord("R"):
+                controller.reset_onto_reference()
+                return
             q = controller.env.data.qpos
             heading = np.arctan2(2 * (q[3] * q[6] + q[4] * q[5]), 1 - 2 * (q[5] ** 2 + q[6] ** 2))
-            ahead = q[:2] + 3.0 * np.array([np.cos(heading), np.sin(heading)])
             if key == ord("N"):
-                controller.add_goal(ahead)
+                controller.add_goal(q[:2] + 3.0 * np.array([np.cos(heading), np.sin(heading)]))
             else:
                 pending = [g for g, t in zip(controller.goals, controller.reached, strict=True) if t is None]
                 if pending:
@@ -79,19 +80,25 @@ def run_viewer(controller, duration: float) -> dict:
                     controller.set_goals([pending[0] + left, *pending[1:]])
 
     began = time.perf_counter()
-    with mujoco.viewer.launch_passive(controller.env.model, controller.env.data, key_callback=on_key) as viewer:
-        steps = 0
-        while viewer.is_running() and steps < duration * CONTROL_HZ:
+    with mujoco.viewer.launch_passive(model, shown, key_callback=keys.append) as viewer:
+        while viewer.is_running() and state["step"] < total:
             tick = time.perf_counter()
+            while keys:
+                handle(keys.pop(0))
             if not state["paused"]:
-                controller.step()
-                steps += 1
+                state["step"] += 1
+                while len(log.qpos) < min(state["step"] + delay, total):
+                    controller.step()
+            step = max(min(state["step"], len(log.qpos)) - 1, 0)
             with viewer.lock():
+                if log.qpos:
+                    shown.qpos[:] = log.qpos[step]
+                    mujoco.mj_forward(model, shown)
                 scene = viewer.user_scn
                 scene.ngeom = 0
-                if state["ghost"]:
-                    add_ghost(scene, _reference_joints(controller), controller.humanoid.skeleton.parents)
-                for p in _pending_goals(controller):
+                if state["ghost"] and log.qpos:
+                    add_ghost(scene, controller.reference_at(step), controller.humanoid.skeleton.parents)
+                for p in _markers(controller, step) if log.qpos else []:
                     g = scene.geoms[scene.ngeom]
                     mujoco.mjv_initGeom(
                         g,
