@@ -245,3 +245,17 @@ def test_pending_goals_follow_the_times_reached(shipped):
         expected = [g for g, t in zip(c.goals, c.reached, strict=True) if (step + 1) / 30 < t - 1e-9]
         np.testing.assert_array_equal(c.pending_goals_at(step), expected)
     assert len(c.pending_goals_at(0)) == 2 and len(c.pending_goals_at(len(c.log.qpos) - 1)) == 0
+
+
+def test_a_video_shows_the_motion_kept_frame_by_frame(shipped, tmp_path):
+    import imageio.v2 as imageio
+
+    from hsn_sim.viz.demo import record_video
+    from hsn_sim.viz.render import VideoSettings
+
+    c, rewinds = shoved(shipped, at=60, once=True)
+    summary = record_video(c, tmp_path / "run.mp4", 3.0, VideoSettings(width=160, height=128))
+    assert rewinds == [45] and summary["falls"] == 0
+    frames = imageio.mimread(tmp_path / "run.mp4")
+    assert len(frames) == len(c.log.qpos) == 90  # one frame per step kept, none of those rewound
+    assert frames[0].shape == (128, 160, 3)

@@ -24,11 +24,11 @@ def _markers(controller, step: int) -> list[np.ndarray]:
 def record_video(
     controller, path: str | Path, duration: float, settings: VideoSettings | None = None, ghost: bool = True
 ) -> dict:
-    """Run the controller for ``duration`` seconds, then render every control step of the motion it kept
-    (falls it rewound are not in it); returns the summary."""
+    """Run the controller until every goal is reached or for ``duration`` seconds, then render every control
+    step of the motion it kept (falls it rewound are not in it); returns the summary."""
     import imageio.v2 as imageio
 
-    summary = controller.run(duration, stop_when_done=False)
+    summary = controller.run(duration)
     renderer = OffscreenRenderer(settings or VideoSettings())
     try:
         with imageio.get_writer(path, fps=CONTROL_HZ, codec="libx264", quality=7, macro_block_size=16) as writer:
