@@ -259,3 +259,49 @@ def test_a_video_shows_the_motion_kept_frame_by_frame(shipped, tmp_path):
     frames = imageio.mimread(tmp_path / "run.mp4")
     assert len(frames) == len(c.log.qpos) == 90  # one frame per step kept, none of those rewound
     assert frames[0].shape == (128, 160, 3)
+
+
+def test_the_viewer_shows_only_what_is_kept_and_keys_act_on_the_step_shown(shipped, monkeypatch):
+    """The viewer's loop with MuJoCo's passive viewer stood in for (there is no display here)."""
+    import contextlib
+
+    import mujoco
+    import mujoco.viewer
+
+    from hsn_sim.viz import demo
+
+    generator, policy = shipped
+    c = Controller(generator, policy, goals=[[3.0, 0.0]], seed=0)
+    shown = []  # (qpos on screen, goals then) at every frame drawn
+
+    class StandIn:
+        def __init__(self, model, data, key_callback):
+            self.data, self.press, self.user_scn = data, key_callback, mujoco.MjvScene(model, maxgeom=500)
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def is_running(self):
+            return True
+
+        def lock(self):
+            return contextlib.nullcontext()
+
+        def sync(self):
+            shown.append((self.data.qpos.copy(), len(c.goals)))
+            if len(shown) == 30:
+                self.press(ord("N"))  # a goal 3 m ahead of the character on screen
+
+    monkeypatch.setattr(mujoco.viewer, "launch_passive", StandIn)
+    monkeypatch.setattr(demo, "has_display", lambda: True)
+    summary = demo.run_viewer(c, 4.0)
+    assert len(shown) == len(c.log.qpos) == 120 and summary["simulated_seconds"] == pytest.approx(4.0)
+    for k, (qpos, _) in enumerate(shown):  # frame k shows step k of the motion kept
+        np.testing.assert_array_equal(qpos, c.log.qpos[k])
+    assert [n for _, n in shown[:30]] == [1] * 30 and shown[30][1] == 2
+    q = c.log.qpos[29]  # on screen when N was pressed
+    heading = np.arctan2(2 * (q[3] * q[6] + q[4] * q[5]), 1 - 2 * (q[5] ** 2 + q[6] ** 2))
+    np.testing.assert_allclose(c.goals[-1], q[:2] + 3.0 * np.array([np.cos(heading), np.sin(heading)]))
