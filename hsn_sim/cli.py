@@ -162,10 +162,19 @@ def cmd_play(args) -> int:
 
 def _library_path(spec: str, split: str, log_folder: Path, cache: Path) -> str:
     """A MotionLibrary file: given as a path, built from any motion file (one clip, e.g. for DeepMimic's
-    one-clip mode), or built from the cache's locomotion clips ('locomotion')."""
+    one-clip mode), built from the cache's locomotion clips ('locomotion', Track-v0's), or from every
+    clip of the cache's tracker set ('all': train, validation or held_out, :mod:`hsn_sim.rl.libraries`)."""
     from hsn_sim.data.dataset import LOCOMOTION
     from hsn_sim.rl.train import build_library
 
+    if spec == "all":
+        from hsn_sim.rl.libraries import build_tracker_library
+
+        which = {"held_out": "validation"}.get(split, split)
+        out = log_folder / "libraries" / f"all_{which}.npz"
+        if not out.is_file():
+            build_tracker_library(cache, which, out, standing=120 if which == "train" else 0)
+        return str(out)
     if spec != "locomotion":
         path = Path(spec)
         if not path.is_file():
@@ -187,15 +196,20 @@ def _library_path(spec: str, split: str, log_folder: Path, cache: Path) -> str:
 
 
 def cmd_train_tracker(args) -> int:
-    from hsn_sim.rl.train import TrackerConfig, train_tracker
+    from hsn_sim.rl.train import ENV_ID, V0_ENV_ID, TrackerConfig, default_log_folder, train_tracker
 
-    log_folder = Path(args.log_folder)
+    log_folder = Path(args.log_folder or default_log_folder())
     cache = Path(args.cache) if args.cache else cache_dir()
+    v1 = args.env == "v1"
+    motions = args.motions or ("all" if v1 else "locomotion")
+    eval_motions = args.eval_motions or motions
     config = TrackerConfig(
-        motions=_library_path(args.motions, "train", log_folder, cache) if not args.resume else "",
-        eval_motions=_library_path(args.eval_motions, "held_out", log_folder, cache) if not args.resume else None,
+        motions=_library_path(motions, "train", log_folder, cache) if not args.resume else "",
+        eval_motions=_library_path(eval_motions, "held_out", log_folder, cache) if not args.resume else None,
+        env_id=ENV_ID if v1 else V0_ENV_ID,
         **({"timesteps": args.timesteps} if args.timesteps else {}),
-        n_envs=args.n_envs,
+        **({"n_envs": args.n_envs} if args.n_envs else {} if v1 else {"n_envs": 2}),
+        **({} if v1 else {"n_steps": 2048, "batch_size": 512, "n_epochs": 5, "gamma": 0.95, "learning_rate": 5e-5}),
         seed=args.seed,
         log_folder=str(log_folder),
         device=args.device,
@@ -206,6 +220,12 @@ def cmd_train_tracker(args) -> int:
         controller_cache=str(cache),
         init_from=args.init_from,
     )
+    if v1 and (args.phase or args.far_frames):
+        from hsn_sim.envs.tracking import TrackingConfig
+        from hsn_sim.envs.tracking.config import ObservationConfig
+
+        task = TrackingConfig.from_dict(config.task)
+        config.task = task.replace(observation=ObservationConfig(far_frames=tuple(args.far_frames), phase=args.phase)).to_dict()
     run = train_tracker(config, resume=args.resume, timesteps=args.timesteps)
     print(f"run folder: {run}")
     return 0
@@ -588,16 +608,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_play)
 
     train = sub.add_parser("train", help="train models").add_subparsers(dest="train_command", required=True)
-    p = train.add_parser("tracker", help="PPO tracker on hsn_sim/Track-v0 (stable-baselines3)")
+    p = train.add_parser("tracker", help="PPO tracker on hsn_sim/Track-v1 (stable-baselines3)")
+    p.add_argument("--env", default="v1", choices=["v1", "v0"], help="Track-v1 (batched, default) or the older Track-v0")
     p.add_argument(
-        "--motions", default="locomotion", help="motion library .npz, or 'locomotion' (the cache's training-split locomotion)"
+        "--motions",
+        help="motion library .npz or motion file; 'all' (Track-v1's default: every clip of the cache's training set, "
+        "and standing) or 'locomotion' (Track-v0's default: the training split's walks, runs and turns)",
     )
-    p.add_argument("--eval-motions", default="locomotion", help="library for evaluation, or 'locomotion' (held-out split)")
+    p.add_argument(
+        "--eval-motions", help="library to validate on: 'all' is the validation set (Track-v0: 'locomotion', held-out clips)"
+    )
     p.add_argument("--timesteps", type=int, help="total env steps (default 2,000,000; a resumed run keeps its config.yml's)")
-    p.add_argument("--n-envs", type=int, default=2)
+    p.add_argument("--n-envs", type=int, help="environments (Track-v1: stepped together in one process, default 64; v0: 2)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--resume", help="run folder to continue from its newest checkpoint")
-    p.add_argument("--log-folder", default="runs", help="runs go to LOG_FOLDER/ppo/Track-v0_N (keep it outside the work tree)")
+    p.add_argument(
+        "--log-folder", help="runs go to LOG_FOLDER/ppo/Track-vN_M (default: $HSN_SIM_RUNS or ./runs; keep it outside the work tree)"
+    )
     p.add_argument("--cache", help=f"dataset cache (default: ${CACHE_ENV} or the user cache folder)")
     p.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     p.add_argument(

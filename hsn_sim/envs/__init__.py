@@ -1,9 +1,14 @@
-"""Gymnasium environments: ``hsn_sim/Track-v0`` (:mod:`hsn_sim.envs.track`) and ``hsn_sim/ControlTrack-v0``
-(:mod:`hsn_sim.envs.control`)."""
+"""Gymnasium environments: ``hsn_sim/Track-v1`` (:mod:`hsn_sim.envs.tracking`), its predecessor
+``hsn_sim/Track-v0`` (:mod:`hsn_sim.envs.track`) and ``hsn_sim/ControlTrack-v0`` (:mod:`hsn_sim.envs.control`)."""
 
 import gymnasium
 
 EPISODE_SECONDS = 10
+
+if "hsn_sim/Track-v1" not in gymnasium.registry:
+    gymnasium.register(
+        id="hsn_sim/Track-v1", entry_point="hsn_sim.envs.tracking.env:TrackingEnv", max_episode_steps=30 * EPISODE_SECONDS
+    )
 
 if "hsn_sim/Track-v0" not in gymnasium.registry:
     gymnasium.register(

@@ -299,11 +299,8 @@ PACKAGED_CLIPS = {"walk": "humanoid3d_walk.txt", "run": "humanoid3d_run.txt"}
 PACKAGED_TURNS = np.radians([-24.0, -12.0, 0.0, 12.0, 24.0])  # extra heading change per gait cycle
 
 
-def packaged_bank(length: int = 120, stride: int = 10) -> MemoryBank:
-    """A memory bank that needs no download: the DeepMimic walk and run cycles that the ``pybullet``
-    package ships (MIT licence), read and retargeted by hsn_sim's own importer, each looping cycle
-    unrolled to 12 s while turning by a fixed angle per cycle (-24, -12, 0, 12, 24 degrees), so
-    that the bank holds straight and curved walks and runs."""
+def packaged_motion(name: str) -> Motion:
+    """One of the DeepMimic clips that the ``pybullet`` package ships, e.g. ``humanoid3d_walk.txt``."""
     try:
         import pybullet_data
     except ImportError:
@@ -312,10 +309,17 @@ def packaged_bank(length: int = 120, stride: int = 10) -> MemoryBank:
         ) from None
     from hsn_sim.io.load import load_motion
 
-    folder = Path(pybullet_data.getDataPath()) / "data" / "motions"
+    return load_motion(Path(pybullet_data.getDataPath()) / "data" / "motions" / name)
+
+
+def packaged_bank(length: int = 120, stride: int = 10) -> MemoryBank:
+    """A memory bank that needs no download: the DeepMimic walk and run cycles that the ``pybullet``
+    package ships (MIT licence), read and retargeted by hsn_sim's own importer, each looping cycle
+    unrolled to 12 s while turning by a fixed angle per cycle (-24, -12, 0, 12, 24 degrees), so
+    that the bank holds straight and curved walks and runs."""
     motions = []
     for content, name in PACKAGED_CLIPS.items():
-        cycle = load_motion(folder / name)
+        cycle = packaged_motion(name)
         for turn in PACKAGED_TURNS:
             m = cycle.unrolled(12 * int(cycle.fps), turn=float(turn))
             m.provenance.update(source=f"pybullet:{name}:turn{np.degrees(turn):+.0f}", content=f"deepmimic_{content}", style=None)

@@ -1,11 +1,20 @@
-"""``hsn-sim train tracker``: PPO (stable-baselines3) on ``hsn_sim/Track-v0``.
+"""``hsn-sim train tracker``: PPO (stable-baselines3) on ``hsn_sim/Track-v1`` (or the older ``Track-v0``).
 
-Run folders follow rl-zoo3's layout, ``<log_folder>/ppo/Track-v0_<N>/``:
+Track-v1 trains on :class:`~hsn_sim.envs.tracking.BatchedTrackingEnv`: N humanoids in one process
+as one SB3 ``VecEnv`` (``--n-envs``, default 64), so SB3's PPO, VecNormalize and callbacks work
+unchanged. Every choice is made on a validation library (about 10 % of D_T's files,
+:mod:`hsn_sim.rl.libraries`), never on D_R: every ``eval_every`` steps the policy tracks
+``validation_clips`` of it from their first frames, ``validation.csv`` gets a row (steps, wall
+time, success, error) and the best by success is kept.
 
-    Track-v0.zip, vecnormalize.pkl     the final model and its observation statistics
-    best_model.zip, best_vecnormalize.pkl   best on the evaluation clips (EvalCallback)
-    checkpoints/rl_model_<steps>_steps.zip (+ rl_model_vecnormalize_<steps>_steps.pkl)
-    evaluations.npz, config.yml, library.npz, tensorboard/
+Run folders follow rl-zoo3's layout, ``<log_folder>/ppo/<Track-vN>_<N>/`` (log_folder:
+``--log-folder``, ``$HSN_SIM_RUNS`` or ``runs``; keep it outside the work tree):
+
+    Track-v1.zip, vecnormalize.pkl     the final model and its observation statistics
+    best_model.zip, best_vecnormalize.pkl   best on the validation clips (Track-v0: EvalCallback's reward)
+    checkpoints/rl_model_<steps>_steps.zip (+ rl_model_vecnormalize_<steps>_steps.pkl, and for
+        Track-v1 rl_model_sampling_<steps>_steps.npz: the start sampler's failure statistics)
+    validation.csv (Track-v1) or evaluations.npz (Track-v0), config.yml, timing.json, tensorboard/
 
 ``--resume RUN`` continues the newest checkpoint of a run exactly: its step counter, its
 learning-rate schedule (progress = steps / total steps) and its normalisation statistics.
@@ -15,13 +24,15 @@ new inputs get zero weights, so it acts exactly as before until training finds a
 and statistics from its own rollout (:func:`widened`). ``--controller-envs N`` makes N of the
 environments ``hsn_sim/ControlTrack-v0`` (the controller's own loop, :mod:`hsn_sim.envs.control`,
 with the memory bank of the dataset cache); the evaluation then runs there too.
-Training uses one torch thread and a DummyVecEnv: on a small CPU machine a SubprocVecEnv's
-pipe round trips cost more than they save.
+Training uses one torch thread (two stalled PPO's updates on a 2-core machine). Track-v0 runs a
+DummyVecEnv: on a small CPU machine a SubprocVecEnv's pipe round trips cost more than they save.
 """
 
 from __future__ import annotations
 
+import csv
 import json
+import os
 import re
 import time
 from dataclasses import asdict, dataclass, field
@@ -32,32 +43,45 @@ import numpy as np
 import torch
 import yaml
 from stable_baselines3 import PPO
-from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback, EvalCallback
 from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor, VecNormalize
 
 from hsn_sim.envs.library import MotionLibrary
 from hsn_sim.envs.track import check_far_frames
+from hsn_sim.envs.tracking import BatchedTrackingEnv, TrackingConfig
 
-ENV_ID = "hsn_sim/Track-v0"
+ENV_ID = "hsn_sim/Track-v1"
+V0_ENV_ID = "hsn_sim/Track-v0"
 CONTROLLER_ENV_ID = "hsn_sim/ControlTrack-v0"
-RUN_PREFIX = "Track-v0"
+RUNS_ENV = "HSN_SIM_RUNS"
+
+
+def default_log_folder() -> str:
+    """``$HSN_SIM_RUNS``, or ``runs`` in the working directory."""
+    return os.environ.get(RUNS_ENV) or "runs"
 
 
 @dataclass
 class TrackerConfig:
+    """PPO and run settings. For Track-v1 every setting of the task is ``task`` (a
+    :class:`TrackingConfig` as a dict); ``future_frames`` ... ``controller_*`` are Track-v0's."""
+
     motions: str  # path of a MotionLibrary .npz
-    eval_motions: str | None = None
+    eval_motions: str | None = None  # Track-v1: the validation library
+    env_id: str = ENV_ID
+    task: dict | None = None  # Track-v1's TrackingConfig.to_dict() (default: TrackingConfig())
     timesteps: int = 2_000_000
-    n_envs: int = 2
+    n_envs: int = 64
+    threads: int = 2  # physics threads of the batched env
     seed: int = 0
     log_folder: str = "runs"
-    learning_rate: float = 5e-5
+    learning_rate: float = 1e-4
     target_kl: float | None = 0.1  # stop an update's epochs early beyond 1.5x this KL
-    n_steps: int = 2048  # per env
-    batch_size: int = 512
-    n_epochs: int = 5
-    gamma: float = 0.95
+    n_steps: int = 64  # per env
+    batch_size: int = 2048
+    n_epochs: int = 4
+    gamma: float = 0.99
     gae_lambda: float = 0.95
     clip_range: float = 0.2
     log_std_init: float = -1.0
@@ -70,15 +94,30 @@ class TrackerConfig:
     controller_cache: str | None = None  # dataset cache whose training-split walks make their memory bank
     controller_termination: float = 0.5  # m of mean body error that ends a ControlTrack-v0 episode
     init_from: str | None = None  # exported policy folder a new run starts from
-    checkpoint_every: int = 100_000
-    eval_every: int = 50_000
-    eval_episodes: int = 10
+    checkpoint_every: int = 1_000_000
+    eval_every: int = 500_000
+    eval_episodes: int = 10  # Track-v0's EvalCallback episodes
+    validation_clips: int = 64  # Track-v1: validation clips tracked at each evaluation (spread over the library)
     device: str = "cpu"
 
     def __post_init__(self):
+        if self.env_id not in (ENV_ID, V0_ENV_ID):
+            raise ValueError(f"env_id must be {ENV_ID!r} or {V0_ENV_ID!r}, got {self.env_id!r}")
         if not 0 <= self.controller_envs <= self.n_envs:
             raise ValueError(f"controller_envs must be between 0 and n_envs={self.n_envs}, got {self.controller_envs}")
+        if self.env_id == ENV_ID:
+            if self.controller_envs:
+                raise ValueError("controller_envs runs hsn_sim/ControlTrack-v0, whose tracker is Track-v0's")
+            self.task = TrackingConfig.from_dict(self.task).to_dict() if self.task else TrackingConfig().to_dict()
         self.far_frames = list(check_far_frames(self.far_frames, self.future_frames))
+
+    @property
+    def run_prefix(self) -> str:
+        return self.env_id.split("/")[1]
+
+    @property
+    def tracking(self) -> TrackingConfig:
+        return TrackingConfig.from_dict(self.task)
 
 
 def learning_rate_schedule(config: TrackerConfig):
@@ -99,7 +138,7 @@ def monitored_env(env_id: str, seed: int, info_keywords: tuple[str, ...], **kwar
 
 def make_env(library: MotionLibrary, config: TrackerConfig, seed: int):
     return monitored_env(
-        ENV_ID,
+        V0_ENV_ID,
         seed,
         ("fell",),
         motions=library,
@@ -131,7 +170,11 @@ def controller_generator(config: TrackerConfig):
 
 
 def make_vec_env(library: MotionLibrary, config: TrackerConfig, seed: int, n: int, controller_envs: int = 0, generator=None):
-    """n environments, the last ``controller_envs`` of them in the controller's loop."""
+    """n environments, the last ``controller_envs`` of them in the controller's loop; Track-v1's batched."""
+    if config.env_id == ENV_ID:
+        env = BatchedTrackingEnv(library, n, config.tracking, threads=config.threads)
+        env.seed(seed)
+        return VecMonitor(env, info_keywords=("fell",))
     thunks = [
         make_controller_env(generator, config, seed + k) if k >= n - controller_envs else make_env(library, config, seed + k)
         for k in range(n)
@@ -217,11 +260,11 @@ def widened(policy_folder: str, envs, config: TrackerConfig, run: Path, warmup_s
     return model, envs
 
 
-def next_run_folder(log_folder: Path) -> Path:
+def next_run_folder(log_folder: Path, prefix: str) -> Path:
     root = log_folder / "ppo"
     root.mkdir(parents=True, exist_ok=True)
-    ids = [int(m.group(1)) for p in root.iterdir() if (m := re.fullmatch(rf"{RUN_PREFIX}_(\d+)", p.name))]
-    return root / f"{RUN_PREFIX}_{max(ids, default=0) + 1}"
+    ids = [int(m.group(1)) for p in root.iterdir() if (m := re.fullmatch(rf"{prefix}_(\d+)", p.name))]
+    return root / f"{prefix}_{max(ids, default=0) + 1}"
 
 
 def latest_checkpoint(run: Path) -> tuple[Path, Path, int]:
@@ -237,6 +280,13 @@ def latest_checkpoint(run: Path) -> tuple[Path, Path, int]:
     return zip_path, stats, steps
 
 
+def saved_config(run: Path, timesteps: int | None = None) -> TrackerConfig:
+    """A run's TrackerConfig from its config.yml (one written before Track-v1 is a Track-v0 run)."""
+    saved = yaml.safe_load((run / "config.yml").read_text())
+    saved.setdefault("env_id", V0_ENV_ID)
+    return TrackerConfig(**{**saved, "timesteps": timesteps or saved["timesteps"]})
+
+
 def train_tracker(
     config: TrackerConfig, resume: str | None = None, progress_bar: bool = True, timesteps: int | None = None
 ) -> Path:
@@ -245,23 +295,24 @@ def train_tracker(
     torch.set_num_threads(1)
     if resume:
         run = Path(resume)
-        saved = yaml.safe_load((run / "config.yml").read_text())
-        config = TrackerConfig(**{**saved, "timesteps": timesteps or saved["timesteps"]})
+        config = saved_config(run, timesteps)
     else:
-        run = next_run_folder(Path(config.log_folder))
+        run = next_run_folder(Path(config.log_folder), config.run_prefix)
         run.mkdir(parents=True)
         (run / "config.yml").write_text(yaml.safe_dump(asdict(config), sort_keys=False))
+    v1 = config.env_id == ENV_ID
     library = MotionLibrary.load(config.motions)
     eval_library = MotionLibrary.load(config.eval_motions) if config.eval_motions else library
     generator = controller_generator(config) if config.controller_envs else None
     envs = make_vec_env(library, config, config.seed, config.n_envs, config.controller_envs, generator)
-    eval_env = make_vec_env(eval_library, config, config.seed + 1000, 1, min(config.controller_envs, 1), generator)
+    del library  # the batched env keeps its own flat copy
     widen = bool(config.init_from) and not resume and check_compatible(config.init_from, config)
+    steps_done = 0
     if widen:
         model, envs = widened(config.init_from, envs, config, run)
     elif resume or config.init_from:
         if resume:
-            model_path, stats_path, _ = latest_checkpoint(run)
+            model_path, stats_path, steps_done = latest_checkpoint(run)
         else:
             model_path, stats_path = Path(config.init_from) / "model.zip", Path(config.init_from) / "vecnormalize.pkl"
         envs = VecNormalize.load(str(stats_path), envs)
@@ -280,32 +331,36 @@ def train_tracker(
     else:
         envs = VecNormalize(envs, norm_obs=True, norm_reward=False, gamma=config.gamma)
         model = new_model(envs, config, run)
-    eval_env = VecNormalize(eval_env, norm_obs=True, norm_reward=False, training=False)
-    callbacks = CallbackList(
-        [
-            CheckpointCallback(
-                save_freq=max(config.checkpoint_every // config.n_envs, 1),
-                save_path=str(run / "checkpoints"),
-                save_vecnormalize=True,
-            ),
-            EvalWithStats(
-                eval_env,
-                n_eval_episodes=config.eval_episodes,
-                eval_freq=max(config.eval_every // config.n_envs, 1),
-                log_path=str(run),
-                best_model_save_path=str(run),
-                deterministic=True,
-            ),
-        ]
+    if v1 and resume:
+        sampling = run / "checkpoints" / f"rl_model_sampling_{steps_done}_steps.npz"
+        if sampling.is_file():
+            with np.load(sampling) as f:
+                batch_env(envs).batch.sampler.load_state(dict(f))
+    checkpoints = (SamplingCheckpoint if v1 else CheckpointCallback)(
+        save_freq=max(config.checkpoint_every // config.n_envs, 1),
+        save_path=str(run / "checkpoints"),
+        save_vecnormalize=True,
     )
-    if resume and (run / "evaluations.npz").is_file():  # keep the evaluation history and the best score
-        evaluator = callbacks.callbacks[1]
-        with np.load(run / "evaluations.npz") as past:
-            evaluator.evaluations_timesteps = past["timesteps"].tolist()
-            evaluator.evaluations_results = past["results"].tolist()
-            evaluator.evaluations_length = past["ep_lengths"].tolist()
-        if evaluator.evaluations_results:
-            evaluator.best_mean_reward = float(np.max(np.mean(evaluator.evaluations_results, axis=1)))
+    if v1:
+        evaluator = ValidationCallback(eval_library, config, run)
+    else:
+        eval_env = make_vec_env(eval_library, config, config.seed + 1000, 1, min(config.controller_envs, 1), generator)
+        eval_env = VecNormalize(eval_env, norm_obs=True, norm_reward=False, training=False)
+        evaluator = EvalWithStats(
+            eval_env,
+            n_eval_episodes=config.eval_episodes,
+            eval_freq=max(config.eval_every // config.n_envs, 1),
+            log_path=str(run),
+            best_model_save_path=str(run),
+            deterministic=True,
+        )
+        if resume and (run / "evaluations.npz").is_file():  # keep the evaluation history and the best score
+            with np.load(run / "evaluations.npz") as past:
+                evaluator.evaluations_timesteps = past["timesteps"].tolist()
+                evaluator.evaluations_results = past["results"].tolist()
+                evaluator.evaluations_length = past["ep_lengths"].tolist()
+            if evaluator.evaluations_results:
+                evaluator.best_mean_reward = float(np.max(np.mean(evaluator.evaluations_results, axis=1)))
     start = time.time()
     remaining = config.timesteps - model.num_timesteps
     if remaining <= 0:
@@ -313,16 +368,102 @@ def train_tracker(
     else:
         model.learn(
             total_timesteps=remaining,
-            callback=callbacks,
+            callback=CallbackList([checkpoints, evaluator]),
             reset_num_timesteps=not resume,
             progress_bar=progress_bar,
             tb_log_name="PPO",
         )
-    model.save(run / f"{RUN_PREFIX}.zip")
+    model.save(run / f"{config.run_prefix}.zip")
     envs.save(str(run / "vecnormalize.pkl"))
     with open(run / "timing.json", "a") as f:
         f.write(json.dumps({"steps": int(model.num_timesteps), "seconds": time.time() - start, "resumed": bool(resume)}) + "\n")
     return run
+
+
+def batch_env(envs) -> BatchedTrackingEnv:
+    """The BatchedTrackingEnv under VecNormalize / VecMonitor wrappers."""
+    while not isinstance(envs, BatchedTrackingEnv):
+        envs = envs.venv
+    return envs
+
+
+class SamplingCheckpoint(CheckpointCallback):
+    """CheckpointCallback that also saves the start sampler's failure statistics, so that a resumed
+    run samples as the interrupted one would have."""
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.save_freq == 0:
+            state = batch_env(self.training_env).batch.sampler.state()
+            path = Path(self.save_path) / f"{self.name_prefix}_sampling_{self.num_timesteps}_steps.npz"
+            path.parent.mkdir(parents=True, exist_ok=True)
+            np.savez(path, **state)
+        return super()._on_step()
+
+
+VALIDATION_FIELDS = ("steps", "wall_seconds", "success_rate", "mean_joint_error_mm", "fall_rate", "episodes")
+
+
+class ValidationCallback(BaseCallback):
+    """Every ``eval_every`` steps: the deterministic policy tracks ``validation_clips`` clips of the
+    validation library from their first frames (perturbations off); a row of ``validation.csv``,
+    TensorBoard's ``eval/`` scalars, and the best model by success rate (then error) kept as
+    ``best_model.zip`` with ``best_vecnormalize.pkl``."""
+
+    def __init__(self, library: MotionLibrary, config: TrackerConfig, run: Path):
+        super().__init__()
+        from hsn_sim.envs.tracking.motions import ReferenceBank
+
+        self.config, self.run = config, run
+        task = config.tracking
+        self.bank = ReferenceBank(library, task.physics.control_hz)
+        n = len(self.bank)
+        self.clips = np.linspace(0, n - 1, min(config.validation_clips, n)).round().astype(int).tolist()
+        self.every = max(config.eval_every // config.n_envs, 1)
+        self.csv = run / "validation.csv"
+        self.best = (-1.0, 0.0)
+        self.wall_offset = 0.0
+        if self.csv.is_file():
+            with open(self.csv) as f:
+                rows = list(csv.DictReader(f))
+            if rows:
+                self.best = max((float(r["success_rate"]), -float(r["mean_joint_error_mm"])) for r in rows)
+                self.wall_offset = float(rows[-1]["wall_seconds"])
+        self.started = time.time()
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.every == 0:
+            self.validate()
+        return True
+
+    def validate(self) -> dict:
+        from hsn_sim.rl.rollouts import summary, track_clips
+
+        normalizer = self.model.get_vec_normalize_env()
+
+        def act(obs):
+            action, _ = self.model.predict(normalizer.normalize_obs(obs), deterministic=True)
+            return action
+
+        result = summary(track_clips(act, self.bank, self.config.tracking, self.clips, threads=self.config.threads))
+        row = {
+            "steps": self.num_timesteps,
+            "wall_seconds": round(self.wall_offset + time.time() - self.started, 1),
+            **{k: result[k] for k in VALIDATION_FIELDS[2:]},
+        }
+        new = not self.csv.is_file()
+        with open(self.csv, "a", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=VALIDATION_FIELDS)
+            if new:
+                writer.writeheader()
+            writer.writerow(row)
+        for key in ("success_rate", "mean_joint_error_mm", "fall_rate"):
+            self.logger.record(f"eval/{key}", result[key])
+        score = (result["success_rate"], -result["mean_joint_error_mm"])
+        if score > self.best:
+            self.best = score
+            self.model.save(self.run / "best_model.zip")
+            normalizer.save(str(self.run / "best_vecnormalize.pkl"))
+        return row
 
 
 class EvalWithStats(EvalCallback):

@@ -1,0 +1,284 @@
+"""N humanoids tracking references at once: the core that both the gymnasium env (N = 1) and the
+SB3 ``VecEnv`` (N = 16-256) run.
+
+Each environment has its own ``MjModel`` copy (friction and mass are randomised per episode) and
+``MjData``; ``mj_step`` releases the GIL, so a small thread pool steps them in parallel. Everything
+else (reference lookup, reward, observation, termination) is numpy over the N at once. Each
+environment draws every random number from its own generator (``rngs[i]``), so environment i of a
+batch behaves exactly as a single environment with the same seed.
+"""
+
+from __future__ import annotations
+
+import copy
+from concurrent.futures import ThreadPoolExecutor
+
+import mujoco
+import numpy as np
+
+from hsn_sim.envs.library import _cross
+from hsn_sim.envs.tracking import observations, rewards, terminations
+from hsn_sim.envs.tracking.config import TrackingConfig
+from hsn_sim.envs.tracking.motions import ReferenceBank, StartSampler
+from hsn_sim.envs.tracking.state import SimState
+from hsn_sim.sim.model import load_humanoid
+
+PHYSICS_STATE = mujoco.mjtState.mjSTATE_INTEGRATION  # all that mj_step reads
+
+
+class TrackingBatch:
+    def __init__(self, bank: ReferenceBank, config: TrackingConfig, n: int, threads: int = 1):
+        if n < 1:
+            raise ValueError(f"a batch needs at least one environment, got n={n}")
+        self.bank, self.config, self.n = bank, config, n
+        self.sampler = StartSampler(bank, config.sampling, config.physics.control_hz)
+        h = load_humanoid()
+        self.humanoid = h
+        base = copy.deepcopy(h.model)  # never the shared cached model: settings below are per environment
+        base.opt.timestep = 1.0 / config.physics.physics_hz
+        self.models = [copy.deepcopy(base) for _ in range(n)]
+        self.datas = [mujoco.MjData(m) for m in self.models]
+        self.substeps = config.physics.substeps
+        self.body_ids = h.body_ids
+        if not np.array_equal(self.body_ids, np.arange(1, len(self.body_ids) + 1)):
+            raise ValueError("the humanoid's canonical bodies must be bodies 1..21 in order")
+        self.root_body = int(h.body_ids[0])
+        self.actuator_qpos = np.array([base.jnt_qposadr[base.actuator_trnid[a, 0]] for a in range(base.nu)])
+        ranges = base.actuator_ctrlrange.copy()
+        self.ctrl_low, self.ctrl_high = ranges[:, 0], ranges[:, 1]
+        self.action_scale = np.clip(0.25 * (ranges[:, 1] - ranges[:, 0]), 0.15, 0.6)
+        self.joint_low, self.joint_high = base.jnt_range[1:, 0], base.jnt_range[1:, 1]  # hinges, qpos order
+        self.floor = base.geom("floor").id
+        self.foot_geoms = np.array([base.geom(f"{s}_foot").id for s in ("left", "right")])
+        self.foot_body = np.array([base.geom_bodyid[g] for g in self.foot_geoms])
+        self.allowed_ground = np.zeros(base.ngeom, bool)
+        self.allowed_ground[self.foot_geoms] = True
+        self.base_mass = base.body_mass.copy()
+        self.base_inertia = base.body_inertia.copy()
+        self.base_friction = base.geom_friction[self.floor].copy()
+        self.mass = self.base_mass[self.body_ids]
+        self.rngs = [np.random.default_rng() for _ in range(n)]
+        self.threads = max(1, min(threads, n))
+        self._pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
+        self._chunks = [list(range(k, n, self.threads)) for k in range(self.threads)]
+        nb = len(self.body_ids) + 1
+        self.qpos = np.zeros((n, base.nq))
+        self.qvel = np.zeros((n, base.nv))
+        self.xpos = np.zeros((n, nb, 3))
+        self.xmat = np.zeros((n, nb, 9))
+        self.xipos = np.zeros((n, nb, 3))
+        self.cvel = np.zeros((n, nb, 6))
+        self.centre = np.zeros((n, 3))
+        self.foot_pos = np.zeros((n, 2, 3))
+        self.foot_contact = np.zeros((n, 2), bool)
+        self.bad_contact = np.zeros(n, bool)
+        self.clip = np.zeros(n, int)
+        self.start_frame = np.zeros(n, int)
+        self.frame = np.zeros(n, int)  # frame within the clip
+        self.steps = np.zeros(n, int)  # steps since reset
+        self.next_push = np.zeros(n, int)
+        self.warnings = np.zeros(n, int)
+        self.physics_error: list[str | None] = [None] * n
+
+    # --- episodes ---
+    def reset_env(self, i: int, clip: int | None = None, frame: int | None = None) -> None:
+        """Start environment i at (clip, frame), or where the sampler says; draws from ``rngs[i]``."""
+        rng, cfg = self.rngs[i], self.config.perturbation
+        if clip is None:
+            clip, frame = self.sampler.sample(rng)
+        elif not 0 <= frame < self.bank.length(clip) - 1:
+            raise ValueError(f"start frame {frame} outside clip {self.bank.names[clip]!r}: valid 0..{self.bank.length(clip) - 2}")
+        m, d = self.models[i], self.datas[i]
+        m.geom_friction[self.floor, 0] = self.base_friction[0] * rng.uniform(*cfg.friction)
+        scale = rng.uniform(*cfg.mass_scale)
+        m.body_mass[:] = self.base_mass * scale
+        m.body_inertia[:] = self.base_inertia * scale
+        g = int(self.bank.start[clip] + frame)
+        mujoco.mj_resetData(m, d)
+        qpos = self.bank.qpos[g].copy()
+        qpos[7:] = np.clip(
+            qpos[7:] + rng.uniform(-cfg.joint_noise, cfg.joint_noise, len(qpos) - 7), self.joint_low, self.joint_high
+        )
+        d.qpos[:] = qpos
+        d.qvel[:] = self.bank.qvel[g] + rng.uniform(-cfg.velocity_noise, cfg.velocity_noise, m.nv)
+        d.ctrl[:] = self.bank.qpos[g, self.actuator_qpos]
+        mujoco.mj_forward(m, d)
+        self.clip[i], self.start_frame[i], self.frame[i], self.steps[i] = clip, frame, frame, 0
+        self.next_push[i] = self._push_interval(i)
+        self.warnings[i] = int(d.warning.number.sum())
+        self.physics_error[i] = None
+        self._gather(i)
+
+    def _push_interval(self, i: int) -> int:
+        lo, hi = self.config.perturbation.push_interval
+        steps = self.rngs[i].uniform(lo, hi) * self.config.physics.control_hz
+        return int(round(steps)) if hi > 0 else -1
+
+    def _push(self, i: int) -> None:
+        cfg = self.config.perturbation
+        rng, d = self.rngs[i], self.datas[i]
+        d.qvel[0:3] += rng.uniform(-1.0, 1.0, 3) * cfg.push_linear
+        d.qvel[3:6] += rng.uniform(-1.0, 1.0, 3) * cfg.push_angular
+        self.next_push[i] = self.steps[i] + self._push_interval(i)
+
+    # --- stepping ---
+    def step(self, actions: np.ndarray) -> dict:
+        """Apply actions (n, nu) in [-1, 1] for one control period; returns the step's arrays:
+        ``reward``, ``reward_terms`` (n, terms), ``body_error``, ``fell``, ``drifted``,
+        ``terminated``, ``reference_ended`` and ``physics_error`` (list)."""
+        actions = np.asarray(actions, dtype=np.float64)
+        if actions.shape != (self.n, len(self.action_scale)):
+            raise ValueError(f"actions have shape {actions.shape}, expected {(self.n, len(self.action_scale))}")
+        if not np.all(np.isfinite(actions)):
+            bad = np.argwhere(~np.isfinite(actions))
+            raise ValueError(f"actions contain NaN or inf at (env, actuator) {bad[:5].tolist()}")
+        ended = self.frame >= self.bank.last[self.clip] - self.bank.start[self.clip]
+        if np.any(ended):
+            raise RuntimeError(f"environment(s) {np.flatnonzero(ended).tolist()} reached their reference's end: reset them first")
+        g_next = self.bank.start[self.clip] + self.frame + 1
+        target = self.bank.qpos[g_next][:, self.actuator_qpos] + self.action_scale * np.clip(actions, -1.0, 1.0)
+        target = np.clip(target, self.ctrl_low, self.ctrl_high)
+        for i in range(self.n):
+            self.datas[i].ctrl[:] = target[i]
+            if self.steps[i] == self.next_push[i]:
+                self._push(i)
+        if self._pool is None:
+            self._physics(range(self.n))
+        else:
+            list(self._pool.map(self._physics, self._chunks))
+        self.frame += 1
+        self.steps += 1
+        for i in range(self.n):
+            self._gather(i)
+            self._check_physics(i)
+        return self._evaluate()
+
+    def _physics(self, envs) -> None:
+        for i in envs:
+            m, d = self.models[i], self.datas[i]
+            mujoco.mj_step(m, d, nstep=self.substeps)
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            mujoco.mj_comVel(m, d)
+
+    def _gather(self, i: int) -> None:
+        d = self.datas[i]
+        self.qpos[i] = d.qpos
+        self.qvel[i] = d.qvel
+        self.xpos[i] = d.xpos[: self.xpos.shape[1]]
+        self.xmat[i] = d.xmat[: self.xmat.shape[1]]
+        self.xipos[i] = d.xipos[: self.xipos.shape[1]]
+        self.cvel[i] = d.cvel[: self.cvel.shape[1]]
+        self.centre[i] = d.subtree_com[self.root_body]
+        self.foot_pos[i] = d.geom_xpos[self.foot_geoms]
+        self.foot_contact[i] = False
+        self.bad_contact[i] = False
+        if d.ncon:
+            geom = d.contact.geom
+            other = np.where(geom[:, 0] == self.floor, geom[:, 1], np.where(geom[:, 1] == self.floor, geom[:, 0], -1))
+            other = other[other >= 0]
+            self.bad_contact[i] = bool(np.any(~self.allowed_ground[other]))
+            self.foot_contact[i] = np.isin(self.foot_geoms, other)
+
+    def _check_physics(self, i: int) -> None:
+        d = self.datas[i]
+        count = int(d.warning.number.sum())
+        if count != self.warnings[i]:
+            names = [mujoco.mjtWarning(k).name for k, c in enumerate(d.warning.number) if c]
+            self.warnings[i] = count
+            self.physics_error[i] = f"MuJoCo warning(s) {', '.join(names)}"
+        elif not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+            self.physics_error[i] = "non-finite state"
+
+    def sim_state(self) -> SimState:
+        b = slice(1, len(self.body_ids) + 1)
+        w, v = self.cvel[:, b, :3], self.cvel[:, b, 3:]
+        centre = self.centre[:, None]
+        pos = self.xpos[:, b]
+        n = self.n
+        linear = v + _cross(w.reshape(-1, 3), (pos - centre).reshape(-1, 3)).reshape(n, -1, 3)
+        at_com = v + _cross(w.reshape(-1, 3), (self.xipos[:, b] - centre).reshape(-1, 3)).reshape(n, -1, 3)
+        com_vel = (self.mass[None, :, None] * at_com).sum(1) / self.mass.sum()
+        wf, vf = self.cvel[:, self.foot_body, :3], self.cvel[:, self.foot_body, 3:]
+        foot_vel = vf + _cross(wf.reshape(-1, 3), (self.foot_pos - centre).reshape(-1, 3)).reshape(n, 2, 3)
+        return SimState(
+            joint_pos=self.qpos[:, 7:],
+            joint_vel=self.qvel[:, 6:],
+            root_lin_vel=self.qvel[:, 0:3],
+            root_ang_vel=self.qvel[:, 3:6],
+            body_pos=pos,
+            body_rot=self.xmat[:, b].reshape(n, -1, 3, 3),
+            body_vel=linear,
+            body_angvel=w,
+            com_vel=com_vel,
+            foot_vel=foot_vel,
+            foot_contact=self.foot_contact.copy(),
+        )
+
+    def _evaluate(self) -> dict:
+        cfg = self.config
+        with np.errstate(invalid="ignore", over="ignore"):  # rows of a diverged simulation are replaced below
+            sim = self.sim_state()
+            ref = self.bank.frame(self.bank.start[self.clip] + self.frame)
+            terms = rewards.reward_terms(cfg.reward.terms, sim, ref)
+            reward = rewards.total_reward(cfg.reward.terms, terms)
+            error = terminations.body_error(sim, ref)
+        fell = terminations.fell(self.bad_contact.copy(), cfg.termination.ground_contact)
+        drifted = terminations.drifted(error, cfg.termination.distance)
+        broken = np.array([e is not None for e in self.physics_error])
+        reward[broken], terms[broken], error[broken] = 0.0, 0.0, np.nan
+        fell[broken] = drifted[broken] = False
+        terminated = fell | drifted | broken
+        ended = self.frame >= self.bank.last[self.clip] - self.bank.start[self.clip]
+        self._sim = sim
+        return {
+            "reward": reward,
+            "reward_terms": terms,
+            "body_error": error,
+            "fell": fell,
+            "drifted": drifted,
+            "terminated": terminated,
+            "reference_ended": ended & ~terminated,
+            "physics_error": list(self.physics_error),
+        }
+
+    def observe(self) -> np.ndarray:
+        cfg = self.config.observation
+        sim = self.sim_state()
+        g = self.bank.start[self.clip] + self.frame
+        last = self.bank.last[self.clip]
+        refs = []
+        for k in cfg.offsets:
+            t = np.minimum(g + k, last)
+            refs.append((self.bank.body_pos[t], self.bank.body_rot[t], self.bank.body_vel[t]))
+        phase = None
+        if cfg.phase:
+            phase = self.frame / np.maximum(last - self.bank.start[self.clip], 1)
+        with np.errstate(invalid="ignore", over="ignore"):
+            obs = observations.observe(cfg, sim, refs, phase)
+        broken = [i for i, e in enumerate(self.physics_error) if e is not None]
+        obs[broken] = 0.0
+        return obs
+
+    # --- state (rewinding) ---
+    def save_state(self, i: int) -> tuple:
+        physics = np.empty(mujoco.mj_stateSize(self.models[i], PHYSICS_STATE))
+        mujoco.mj_getState(self.models[i], self.datas[i], physics, PHYSICS_STATE)
+        warning_numbers = self.datas[i].warning.number.copy()
+        return physics, int(self.clip[i]), int(self.frame[i]), warning_numbers
+
+    def restore_state(self, i: int, state: tuple) -> None:
+        physics, clip, frame, warning_numbers = state
+        m, d = self.models[i], self.datas[i]
+        mujoco.mj_setState(m, d, physics, PHYSICS_STATE)
+        d.warning.number[:] = warning_numbers  # MuJoCo's own counters too, or an old warning reads as new
+        mujoco.mj_forward(m, d)
+        self.clip[i], self.frame[i] = clip, frame
+        self.warnings[i] = int(warning_numbers.sum())
+        self.physics_error[i] = None
+        self._gather(i)
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None

@@ -1,0 +1,139 @@
+"""The references a batch of environments tracks, as flat arrays over all frames of all clips, and
+where episodes start: failure-weighted over time bins of every clip (BeyondMimic's adaptive
+sampling, with a uniform floor)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hsn_sim.envs.library import MotionLibrary
+from hsn_sim.envs.tracking.config import SamplingConfig
+from hsn_sim.envs.tracking.state import RefFrame
+
+MIN_FRAMES_LEFT = 2  # an episode starts at least this many frames before its clip's end
+
+
+class ReferenceBank:
+    """Every clip of a :class:`MotionLibrary` concatenated; frame ``g`` of the bank is frame
+    ``g - start[k]`` of clip ``k``."""
+
+    def __init__(self, library: MotionLibrary, control_hz: int):
+        for clip in library.clips:
+            if abs(clip.fps - control_hz) > 1e-6:
+                raise ValueError(f"clip {clip.name!r} runs at {clip.fps} fps; the environment acts at {control_hz} Hz")
+        clips = library.clips
+        self.names = [c.name for c in clips]
+        self.weights = library.weights.copy()
+        lengths = np.array([len(c) for c in clips])
+        if np.any(lengths < 2):
+            raise ValueError(f"clip {self.names[int(np.argmin(lengths))]!r} has fewer than 2 frames")
+        self.start = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+        self.last = self.start + lengths - 1
+        self.clip_of = np.repeat(np.arange(len(clips)), lengths)
+        qpos = np.concatenate([c.qpos for c in clips])
+        qvel = np.concatenate([c.qvel for c in clips])
+        self.qpos, self.qvel = qpos, qvel
+        self.body_pos = np.concatenate([c.body_pos for c in clips])
+        self.body_rot = np.concatenate([c.body_rot for c in clips])
+        self.body_vel = np.concatenate([c.body_vel for c in clips])
+        self.com_vel = np.concatenate([c.com_vel for c in clips])
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    def length(self, clip: int) -> int:
+        return int(self.last[clip] - self.start[clip] + 1)
+
+    def frame(self, g: np.ndarray) -> RefFrame:
+        return RefFrame(
+            joint_pos=self.qpos[g, 7:],
+            joint_vel=self.qvel[g, 6:],
+            root_lin_vel=self.qvel[g, 0:3],
+            root_ang_vel=self.qvel[g, 3:6],
+            body_pos=self.body_pos[g],
+            body_rot=self.body_rot[g],
+            body_vel=self.body_vel[g],
+            com_vel=self.com_vel[g],
+        )
+
+
+class StartSampler:
+    """Episode starts over 1 s bins of every clip. A bin's base probability is its clip's weight shared
+    by the clip's bins; with ``adaptive``, ``1 - uniform_share`` of the probability follows each bin's
+    failure rate (a failure counts in its bin and, by ``preceding_weight``, the bin before)."""
+
+    def __init__(self, bank: ReferenceBank, config: SamplingConfig, control_hz: int):
+        self.config = config
+        bin_frames = max(int(round(config.bin_seconds * control_hz)), 1)
+        clip, first, count = [], [], []
+        for k in range(len(bank)):
+            starts = max(bank.length(k) - MIN_FRAMES_LEFT, 1)  # start frames 0 .. starts-1
+            for b0 in range(0, starts, bin_frames):
+                clip.append(k)
+                first.append(b0)
+                count.append(min(bin_frames, starts - b0))
+        self.bin_frames = bin_frames
+        self.bin_clip = np.array(clip)
+        self.bin_first = np.array(first)
+        self.bin_count = np.array(count)
+        self.clip_first_bin = np.searchsorted(self.bin_clip, np.arange(len(bank)))
+        per_clip = np.bincount(self.bin_clip, minlength=len(bank))
+        base = bank.weights[self.bin_clip] / per_clip[self.bin_clip]
+        if base.sum() <= 0:
+            raise ValueError("every clip has weight 0")
+        self.base = base / base.sum()
+        self.attempts = np.zeros(len(base))
+        self.failures = np.zeros(len(base))
+        self._decay = 1.0 - 1.0 / config.memory_episodes
+        self._update()
+
+    def __len__(self) -> int:
+        return len(self.base)
+
+    def bin_of(self, clip: int, frame: int) -> int:
+        b = self.clip_first_bin[clip] + frame // self.bin_frames
+        return int(min(b, self.clip_first_bin[clip] + np.sum(self.bin_clip == clip) - 1))
+
+    def probabilities(self) -> np.ndarray:
+        return self._p
+
+    def _update(self) -> None:
+        p = self.base
+        if self.config.adaptive and self.failures.any():
+            rate = self.failures / (self.attempts + 1.0)  # a prior of one success
+            u = self.config.uniform_share
+            p = u * self.base + (1.0 - u) * rate / rate.sum()
+        self._p = p
+        self._cumulative = np.cumsum(p)
+
+    def sample(self, rng: np.random.Generator) -> tuple[int, int]:
+        """(clip, start frame)."""
+        b = int(np.searchsorted(self._cumulative, rng.random() * self._cumulative[-1], side="right"))
+        b = min(b, len(self.base) - 1)
+        return int(self.bin_clip[b]), int(self.bin_first[b] + rng.integers(self.bin_count[b]))
+
+    def record(self, episodes: list[tuple[int, int, int, bool]]) -> None:
+        """Episode ends ``(clip, start frame, end frame, failed)``; statistics decay per episode."""
+        if not self.config.adaptive or not episodes:
+            return
+        decay = self._decay ** len(episodes)
+        self.attempts *= decay
+        self.failures *= decay
+        for clip, start, end, failed in episodes:
+            b0, b1 = self.bin_of(clip, start), self.bin_of(clip, end)
+            self.attempts[b0 : b1 + 1] += 1.0
+            if failed:
+                self.failures[b1] += 1.0
+                if b1 > self.clip_first_bin[clip]:
+                    self.failures[b1 - 1] += self.config.preceding_weight
+        self._update()
+
+    def state(self) -> dict:
+        return {"attempts": self.attempts.copy(), "failures": self.failures.copy()}
+
+    def load_state(self, state: dict) -> None:
+        if state["attempts"].shape != self.attempts.shape:
+            raise ValueError(f"sampling statistics of {len(state['attempts'])} bins, this library has {len(self.attempts)}")
+        self.attempts[:] = state["attempts"]
+        self.failures[:] = state["failures"]
+        self._update()

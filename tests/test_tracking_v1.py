@@ -1,0 +1,222 @@
+"""hsn_sim/Track-v1 and its batched VecEnv: equality step for step, automatic reset and bootstrapping,
+the config round trip, each reward term on hand-computed cases, sampling, refusals."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import hsn_sim  # noqa: F401  (registers the environments)
+from hsn_sim.envs.library import MotionLibrary
+from hsn_sim.envs.tracking import BatchedTrackingEnv, TrackingConfig, TrackingEnv
+from hsn_sim.envs.tracking import rewards as R
+from hsn_sim.envs.tracking.config import NO_PERTURBATIONS, RewardConfig, SamplingConfig, Term
+from hsn_sim.envs.tracking.motions import ReferenceBank, StartSampler
+from hsn_sim.envs.tracking.references import held, packaged_library, standing_pose
+from hsn_sim.envs.tracking.state import RefFrame, SimState
+
+FIXED = TrackingConfig(sampling=SamplingConfig(adaptive=False))  # each single env keeps its own statistics
+
+
+@pytest.fixture(scope="module")
+def library() -> MotionLibrary:
+    return packaged_library()
+
+
+def test_batched_env_equals_single_envs_step_for_step(library):
+    n, seed = 3, 11
+    venv = BatchedTrackingEnv(library, n, FIXED, threads=2)
+    venv.seed(seed)
+    obs = venv.reset()
+    singles = [gym.make("hsn_sim/Track-v1", motions=library, config=FIXED, max_episode_steps=40) for _ in range(n)]
+    venv.config = dataclasses.replace(FIXED, episode_seconds=40 / 30)  # the same time limit
+    single_obs = [e.reset(seed=seed + i)[0] for i, e in enumerate(singles)]
+    assert np.array_equal(obs, np.array(single_obs))
+    rng = np.random.default_rng(0)
+    episodes = truncations = 0
+    for _ in range(150):
+        actions = rng.uniform(-0.2, 0.2, (n, 35)).astype(np.float32)
+        obs, rewards, dones, infos = venv.step(actions)
+        for i, env in enumerate(singles):
+            o, r, terminated, truncated, _ = env.step(actions[i])
+            assert rewards[i] == np.float32(r)
+            assert dones[i] == (terminated or truncated)
+            if terminated or truncated:
+                episodes += 1
+                truncations += truncated
+                assert infos[i]["TimeLimit.truncated"] == (truncated and not terminated)
+                assert np.array_equal(infos[i]["terminal_observation"], o)
+                o, _ = env.reset()
+            assert np.array_equal(obs[i], o)
+    assert episodes >= n and truncations >= 1  # both kinds of episode end were compared
+
+
+def test_truncated_step_bootstraps_the_value(library):
+    """PPO's rollout adds gamma * V(terminal observation) to the reward of a time-limit step, and only there."""
+    import torch
+    from stable_baselines3 import PPO
+
+    config = dataclasses.replace(FIXED, episode_seconds=5 / 30, perturbation=NO_PERTURBATIONS)
+    venv = BatchedTrackingEnv(library, 2, config)
+    model = PPO("MlpPolicy", venv, n_steps=8, batch_size=16, gamma=0.9, policy_kwargs={"net_arch": [16]}, seed=0)
+    seen = []
+    original = venv.step_wait
+
+    def recording_step_wait():
+        out = original()
+        seen.append((out[1].copy(), [dict(i) for i in out[3]]))
+        return out
+
+    venv.step_wait = recording_step_wait
+    _, callback = model._setup_learn(8, callback=None)
+    callback.on_training_start(locals(), globals())
+    model.collect_rollouts(model.env, callback, model.rollout_buffer, n_rollout_steps=8)
+    rewards = model.rollout_buffer.rewards
+    for step, (raw, infos) in enumerate(seen):
+        for env in range(2):
+            if infos[env].get("TimeLimit.truncated"):
+                with torch.no_grad():
+                    value = model.policy.predict_values(torch.as_tensor(infos[env]["terminal_observation"][None]))
+                assert step == 4  # the fifth step of each episode hits the limit of 5 steps
+                assert rewards[step, env] == pytest.approx(raw[env] + 0.9 * float(value), rel=1e-5)
+            else:
+                assert rewards[step, env] == raw[env]
+    assert all(seen[4][1][env].get("TimeLimit.truncated") for env in range(2))
+
+
+def test_config_round_trips_through_json():
+    config = TrackingConfig(reward=RewardConfig(terms=(Term("pose", 1.0, 2.0), Term("foot_slip", 0.5, 3.0))))
+    back = TrackingConfig.from_dict(json.loads(json.dumps(config.to_dict())))
+    assert back == config and back.differences(config) == []
+    changed = dataclasses.replace(config, episode_seconds=20.0)
+    assert config.differences(changed) == ["episode_seconds: 10.0 != 20.0"]
+    assert [d.split(":")[0] for d in TrackingConfig().differences(config)] == ["reward.terms"]
+    with pytest.raises(ValueError, match="unknown setting"):
+        TrackingConfig.from_dict({"physics": {"physics_hz": 120, "warp": 3}})
+    with pytest.raises(ValueError, match="unknown reward term.*known: \\['com'"):
+        RewardConfig(terms=(Term("posture", 1.0, 1.0),))
+    with pytest.raises(ValueError, match="multiple of control_hz"):
+        TrackingConfig.from_dict({"physics": {"physics_hz": 100}})
+
+
+def _states(n=1):
+    z = np.zeros
+    sim = SimState(
+        joint_pos=z((n, 35)),
+        joint_vel=z((n, 35)),
+        root_lin_vel=z((n, 3)),
+        root_ang_vel=z((n, 3)),
+        body_pos=z((n, 21, 3)),
+        body_rot=np.tile(np.eye(3), (n, 21, 1, 1)),
+        body_vel=z((n, 21, 3)),
+        body_angvel=z((n, 21, 3)),
+        com_vel=z((n, 3)),
+        foot_vel=z((n, 2, 3)),
+        foot_contact=np.zeros((n, 2), bool),
+    )
+    ref = RefFrame(**{f.name: getattr(sim, f.name).copy() for f in dataclasses.fields(RefFrame)})
+    return sim, ref
+
+
+def test_reward_terms_on_hand_computed_cases():
+    sim, ref = _states()
+    ref.joint_pos[0, :3] = [0.1, -0.2, 0.3]  # 0.01 + 0.04 + 0.09
+    assert R.pose(sim, ref)[0] == pytest.approx(0.14)
+    ref.joint_vel[0, 5] = 2.0
+    assert R.velocity(sim, ref)[0] == pytest.approx(4.0)
+    ref.body_pos[0, 0] = [0.3, 0.4, 0.0]  # the pelvis is not an end effector: 0.25 m^2 only in root
+    ref.body_pos[0, 8] = [0.1, 0.0, 0.0]  # left wrist (canonical index 8)
+    assert R.end_effector(sim, ref)[0] == pytest.approx(0.01)
+    c, s = np.cos(0.5), np.sin(0.5)
+    ref.body_rot[0, 0] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]  # 0.5 rad about z
+    ref.root_lin_vel[0] = [1.0, 0, 0]
+    ref.root_ang_vel[0] = [0, 0, 2.0]
+    assert R.root(sim, ref)[0] == pytest.approx(0.25 + 0.1 * 0.25 + 0.01 * 1.0 + 0.001 * 4.0)
+    ref.com_vel[0] = [0.0, 0.3, 0.4]
+    assert R.com(sim, ref)[0] == pytest.approx(0.25)
+    sim.foot_vel[0] = [[0.3, 0.4, 5.0], [1.0, 0.0, 0.0]]  # vertical speed does not count
+    sim.foot_contact[0] = [True, False]  # a foot in the air may move
+    assert R.foot_slip(sim, ref)[0] == pytest.approx(0.25)
+    terms = (Term("pose", 0.5, 2.0), Term("com", 0.25, 10.0))
+    values = R.reward_terms(terms, sim, ref)
+    assert values[0] == pytest.approx([np.exp(-0.28), np.exp(-2.5)])
+    assert R.total_reward(terms, values)[0] == pytest.approx(0.5 * np.exp(-0.28) + 0.25 * np.exp(-2.5))
+
+
+def test_track_v1_with_no_arguments_passes_the_env_checker():
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make("hsn_sim/Track-v1")
+    check_env(env.unwrapped, skip_render_check=True)
+    obs, info = env.reset(seed=0)
+    assert obs.shape == (943,) and info["clip"]
+
+
+def test_bad_actions_and_options_are_refused(library):
+    env = TrackingEnv(library)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros(34))
+    bad = np.zeros(35)
+    bad[4] = np.nan
+    with pytest.raises(ValueError, match=r"NaN or inf at \(env, actuator\) \[\[0, 4\]\]"):
+        env.step(bad)
+    with pytest.raises(ValueError, match="clip 9 outside the library's clips 0..2"):
+        env.reset(options={"clip": 9})
+    with pytest.raises(ValueError, match="clip -1 outside"):
+        env.reset(options={"clip": -1})
+    with pytest.raises(ValueError, match="start frame 500 outside"):
+        env.reset(options={"clip": 0, "frame": 500})
+
+
+def test_step_at_the_reference_end_is_refused_and_after_a_fall_warned(library):
+    env = TrackingEnv(library, FIXED.evaluation())
+    last = len(library.clips[2]) - 2
+    env.reset(seed=0, options={"clip": 2, "frame": last})
+    _, _, terminated, truncated, info = env.step(np.zeros(35))
+    assert truncated and not terminated and info["reference_ended"]
+    with pytest.raises(RuntimeError, match="after the reference ended"):
+        env.step(np.zeros(35))
+    env.reset(seed=0, options={"clip": 0, "frame": 0})
+    for _ in range(200):  # PD on a walk's reference alone does not balance
+        _, _, terminated, _, _ = env.step(np.zeros(35))
+        if terminated:
+            break
+    assert terminated
+    with pytest.warns(UserWarning, match="after the episode ended"):
+        env.step(np.zeros(35))
+
+
+def test_standing_held_by_pd_alone():
+    """A standing reference: PD on it (zero action) stands 10 s at 120 Hz without perturbations."""
+    clip = held(standing_pose(), 10.0)
+    assert np.all(clip.qvel == 0) and np.all(clip.body_vel == 0)
+    env = TrackingEnv(MotionLibrary([clip]), FIXED.evaluation())
+    env.reset(seed=0, options={"clip": 0, "frame": 0})
+    for _ in range(len(clip) - 1):
+        _, _, terminated, truncated, info = env.step(np.zeros(35))
+        assert not terminated
+    assert truncated and info["body_error"] < 0.02
+
+
+def test_start_sampler_follows_failures_with_a_uniform_floor(library):
+    bank = ReferenceBank(library, 30)
+    sampler = StartSampler(bank, SamplingConfig(uniform_share=0.25, preceding_weight=0.5), 30)
+    n = len(sampler)
+    assert np.allclose(sampler.probabilities(), sampler.base)
+    assert np.allclose(np.bincount(sampler.bin_clip, weights=sampler.base), 1 / 3)  # the clips' weights are equal
+    sampler.record([(1, 0, 95, True)])  # clip 1, failed at frame 95: bin 3 of that clip (30-frame bins)
+    b = sampler.clip_first_bin[1] + 3
+    p = sampler.probabilities()
+    score = np.zeros(n)  # failures / (attempts + 1): bins 0-3 of clip 1 were attempted once
+    score[b] = 1.0 / 2.0
+    score[b - 1] = 0.5 / 2.0  # the preceding bin shares the failure by preceding_weight
+    assert np.allclose(p, 0.25 * sampler.base + 0.75 * score / score.sum())
+    rng = np.random.default_rng(0)
+    draws = [sampler.sample(rng) for _ in range(4000)]
+    in_bin = np.mean([c == 1 and 90 <= f < 120 for c, f in draws])
+    assert in_bin == pytest.approx(p[b], abs=0.03)
