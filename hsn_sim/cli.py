@@ -623,7 +623,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--resume", help="run folder to continue from its newest checkpoint")
     p.add_argument(
-        "--log-folder", help="runs go to LOG_FOLDER/ppo/Track-vN_M (default: $HSN_SIM_RUNS or ./runs; keep it outside the work tree)"
+        "--log-folder",
+        help="runs go to LOG_FOLDER/ppo/Track-vN_M (default: $HSN_SIM_RUNS or ./runs; keep it outside the work tree)",
     )
     p.add_argument("--cache", help=f"dataset cache (default: ${CACHE_ENV} or the user cache folder)")
     p.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
