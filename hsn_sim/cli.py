@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from pathlib import Path
 
@@ -15,20 +16,21 @@ from hsn_sim.paths import CACHE_ENV, DATA_ENV, cache_dir, data_dir
 def _rich_console():
     from rich.console import Console
 
-    return Console()
+    # Piped, rich would squeeze tables into 80 columns and cut their first column; tables take only the width they need.
+    return Console(width=None if sys.stdout.isatty() else 1000)
 
 
 def cmd_data_import(args) -> int:
     from rich.table import Table
-    from tqdm import tqdm
 
     from hsn_sim.data.dataset import Dataset
     from hsn_sim.data.importer import ImportOptions, import_motions
+    from hsn_sim.progress import progress
 
     root = Path(args.path) if args.path else data_dir()
     cache = Path(args.cache) if args.cache else cache_dir()
     options = ImportOptions(source=args.source, joint_map=args.joint_map, character=args.character, fps_override=args.fps)
-    with tqdm(desc=f"importing {root}", unit=" files", disable=None) as bar:
+    with progress(desc=f"importing {root}", unit=" files") as bar:
         report = import_motions(
             root, cache, name=args.name, options=options, workers=args.workers, progress=lambda _: bar.update()
         )
@@ -52,7 +54,7 @@ def cmd_data_import(args) -> int:
         f"{len(report.clips)} motion files, {sum(c.frames for c in report.clips)} frames imported into {cache / report.name} "
         f"in {report.seconds:.1f} s; {len(report.failed)} skipped"
     )
-    return 0
+    return 1 if report.failed else 0  # scripts can trust a 0: every motion file was imported
 
 
 def _print_dataset(console, ds, Table) -> None:
@@ -327,17 +329,15 @@ def _offsets(text: str) -> list[int]:
 def cmd_generate(args) -> int:
     import torch
 
-    from hsn_sim.data.dataset import Dataset
     from hsn_sim.generator.hierarchical import HierarchicalGenerator
     from hsn_sim.generator.interp import InterpModel, default_interp_model
-    from hsn_sim.generator.search import MemoryBank
     from hsn_sim.generator.style import StyleModel, default_style_model
 
     torch.set_num_threads(1)
     if not args.goal and args.segments is None:
         raise ValueError("give --goal X,Y (one or more) or --segments L")
     cache = Path(args.cache) if args.cache else cache_dir()
-    bank = MemoryBank.from_dataset(Dataset.load(cache), args.bank_split)
+    bank = memory_bank(cache, args.bank_split)
     interp = InterpModel.load(args.interp_model) if args.interp_model else default_interp_model()
     style_model = None
     if args.style:
@@ -413,18 +413,30 @@ CONTROLLER_POLICY = "tracker_controller"  # the tracker trained on in the contro
 CONTROLLER_EXCLUDED_STYLES = ("dataset-1_", "dataset-2_active")
 
 
-def demo_bank(cache: Path):
-    """Walking windows of the imported data's training split (without CONTROLLER_EXCLUDED_STYLES), or, with
-    nothing imported, the packaged clips."""
+def memory_bank(cache: Path, split: str = "train", walks_only: bool = False):
+    """The windows of the imported data's ``split`` (``walks_only``: the controller's, its walks without
+    CONTROLLER_EXCLUDED_STYLES), or, with nothing imported, the packaged clips."""
+    import time
+
     from hsn_sim.data.dataset import WALKS, Dataset, list_imports
     from hsn_sim.generator.search import MemoryBank, packaged_bank
+    from hsn_sim.progress import notice
 
+    began = time.perf_counter()
     if list_imports(cache):
-        return MemoryBank.from_dataset(
-            Dataset.load(cache), "train", contents=list(WALKS), exclude_styles=CONTROLLER_EXCLUDED_STYLES
-        )
-    print(f"no imported dataset in {cache}: using the DeepMimic clips of the pybullet package as the memory bank")
-    return packaged_bank()
+        notice(f"building the memory bank from {cache} ...")
+        selection = {"contents": list(WALKS), "exclude_styles": CONTROLLER_EXCLUDED_STYLES} if walks_only else {}
+        bank = MemoryBank.from_dataset(Dataset.load(cache), split, **selection)
+    else:
+        notice(f"no imported dataset in {cache}: the memory bank is the DeepMimic clips of the pybullet package ...")
+        bank = packaged_bank(contents=("walk",) if walks_only else None)
+    notice(f"memory bank {bank.name!r}: {len(bank)} windows ({time.perf_counter() - began:.1f} s)")
+    return bank
+
+
+def demo_bank(cache: Path):
+    """The controller's memory bank (see :func:`memory_bank`)."""
+    return memory_bank(cache, "train", walks_only=True)
 
 
 def controller_generator(cache: Path, style_model=None):
@@ -442,18 +454,22 @@ def cmd_demo(args) -> int:
 
     from hsn_sim.controller import Controller, ControllerConfig, ZeroPolicy
     from hsn_sim.generator.style import default_style_model
-    from hsn_sim.paths import policies_dir
+    from hsn_sim.paths import packaged_or_path
+    from hsn_sim.progress import notice
     from hsn_sim.rl.policy import TrackerPolicy
     from hsn_sim.viz.demo import record_video, run_viewer
     from hsn_sim.viz.render import VideoSettings, has_display
 
     torch.set_num_threads(1)
+    # A video when asked, or when nothing else would show the run (no display, no --json, not --headless).
+    video = args.video or (None if args.headless or args.json or has_display() else "demo.mp4")
     cache = Path(args.cache) if args.cache else cache_dir()
+    policy = ZeroPolicy() if args.policy == "zero" else TrackerPolicy.load(packaged_or_path(args.policy or CONTROLLER_POLICY))
     generator = controller_generator(cache, default_style_model() if args.style else None)
-    policy = ZeroPolicy() if args.policy == "zero" else TrackerPolicy.load(args.policy or policies_dir() / CONTROLLER_POLICY)
     style = args.style
     if style and style != "random" and (Path(style).exists() or "@" in style):
         style = load_motion_or_window(style, cache)
+    notice("planning the first stretch of motion ...")
     controller = Controller(
         generator,
         policy,
@@ -463,33 +479,55 @@ def cmd_demo(args) -> int:
         duration=args.duration,
         config=ControllerConfig(reset_on_fall=args.reset_on_fall, **({"rewind_seconds": 0.0} if args.no_rewind else {})),
     )
-    if args.headless:
-        summary = controller.run(args.duration)
-    elif args.video or not has_display():
-        video = args.video or "demo.mp4"
+    if video:
+        if not args.video:
+            notice(f"no display: the run goes to {video} (--headless or --json for the summary only)")
         summary = record_video(controller, video, args.duration, VideoSettings(camera=args.camera))
+    elif args.headless or not has_display():
+        summary = controller.run(args.duration, show_progress=True)
     else:
         summary = run_viewer(controller, args.duration)
     text = json.dumps(summary, indent=1)
-    print(text)
-    if args.json:
+    if args.json and args.json != "-":
         Path(args.json).write_text(text)
+    print(text)
     return 0
 
 
+def _run_model(run: Path, checkpoint: str | None) -> tuple[Path, Path]:
+    """A training run's model and its statistics: ``best`` (the evaluation's best), ``latest`` (the newest
+    checkpoint) or ``final`` (saved when training ended); None: the best, or the final one without it."""
+    from hsn_sim.rl.train import RUN_PREFIX, latest_checkpoint
+
+    best = (run / "best_model.zip", run / "best_vecnormalize.pkl")
+    final = (run / f"{RUN_PREFIX}.zip", run / "vecnormalize.pkl")
+    if checkpoint is None:
+        checkpoint = "best" if all(p.is_file() for p in best) else "final"
+    if checkpoint == "latest":
+        return latest_checkpoint(run)[:2]
+    chosen = best if checkpoint == "best" else final
+    missing = [p.name for p in chosen if not p.is_file()]
+    if missing:
+        has = sorted(p.name for p in run.iterdir()) if run.is_dir() else []
+        raise FileNotFoundError(f"{run}: no {checkpoint} model ({', '.join(missing)} missing); the run holds: {', '.join(has)}")
+    return chosen
+
+
 def _policy_folder(path: str) -> Path:
-    """A policy folder, or a training run (its best model is exported into <run>/policy first)."""
+    """A policy folder (a packaged one by name), or a training run (its model is exported into <run>/policy first)."""
     import yaml
 
+    from hsn_sim.paths import packaged_or_path
     from hsn_sim.rl.policy import export_policy
 
-    folder = Path(path)
+    folder = packaged_or_path(path)
     if (folder / "policy.json").is_file():
         return folder
-    if (folder / "config.yml").is_file() and (folder / "best_model.zip").is_file():
+    if (folder / "config.yml").is_file():
         config = yaml.safe_load((folder / "config.yml").read_text())
-        return export_policy(folder / "best_model.zip", folder / "best_vecnormalize.pkl", folder / "policy", config)
-    raise FileNotFoundError(f"{path}: neither a policy folder (policy.json) nor a training run with a best model")
+        model, stats = _run_model(folder, None)
+        return export_policy(model, stats, folder / "policy", config)
+    raise FileNotFoundError(f"{path}: neither a policy folder (policy.json) nor a training run (config.yml)")
 
 
 def cmd_eval_tracker(args) -> int:
@@ -503,7 +541,7 @@ def cmd_eval_tracker(args) -> int:
     cache = Path(args.cache) if args.cache else cache_dir()
     library = MotionLibrary.load(_library_path(args.motions, "held_out", Path(args.log_folder), cache))
     if args.max_clips:
-        library = MotionLibrary(library.clips[: args.max_clips])
+        library = library.subset(args.max_clips, seed=args.seed)
     report = evaluate_tracker(policy, library, max_seconds=args.max_seconds, videos=args.videos)
     text = json.dumps({k: v for k, v in report.items() if k != "per_clip"}, indent=1)
     print(text)
@@ -515,17 +553,17 @@ def cmd_eval_tracker(args) -> int:
 def cmd_export_tracker(args) -> int:
     import yaml
 
-    from hsn_sim.rl.policy import export_policy
-    from hsn_sim.rl.train import latest_checkpoint
+    from hsn_sim.rl.policy import export_onnx, export_policy
 
     run = Path(args.run)
+    if not (run / "config.yml").is_file():
+        raise FileNotFoundError(f"{run}: not a training run (no config.yml)")
     config = yaml.safe_load((run / "config.yml").read_text())
-    if args.checkpoint == "best":
-        model, stats = run / "best_model.zip", run / "best_vecnormalize.pkl"
-    else:
-        model, stats, _ = latest_checkpoint(run)
+    model, stats = _run_model(run, args.checkpoint)
     out = export_policy(model, stats, Path(args.output), config, {"source_run": run.name, "source_model": model.name})
     print(f"exported {model} to {out}")
+    if args.onnx:
+        print(f"ONNX graph (observation normalisation and policy): {export_onnx(out)}")
     return 0
 
 
@@ -650,9 +688,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_train_interp)
 
     p = sub.add_parser("generate", help="long motion through ground goals or random sub-goals (the full generator)")
-    p.add_argument(
-        "--goal", type=_goal, action="append", help="X,Y ground goal in metres; repeat for several (negative X: --goal=-1,3)"
-    )
+    p.add_argument("--goal", type=_goal, action="append", help="X,Y ground goal in metres; repeat for several")
     p.add_argument("--segments", type=int, help="number of random sub-goals (the paper's L) when no goal is given")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--style", help="motion file, window id, style label of the bank or 'random' (default: none)")
@@ -673,11 +709,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--style", help="motion file, window id, style label or 'random' (default: none)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--duration", type=float, default=30.0, help="seconds of simulated time")
-    p.add_argument("--video", help="render to this mp4 (default without a display: demo.mp4)")
+    p.add_argument("--video", help="render to this mp4 (default with neither a display, --json nor --headless: demo.mp4)")
     p.add_argument("--headless", action="store_true", help="neither viewer nor video: just the JSON summary")
-    p.add_argument("--json", help="also write the summary to this file")
+    p.add_argument("--json", help="also write the summary to this file ('-': stdout only)")
     p.add_argument(
-        "--policy", help=f"tracker policy folder (default: policies/{CONTROLLER_POLICY}), or 'zero' for PD on the reference"
+        "--policy",
+        help=f"tracker policy folder or packaged name (default: {CONTROLLER_POLICY}), or 'zero' for PD on the reference",
     )
     p.add_argument("--camera", default="track", help="track or fixed")
     p.add_argument("--reset-on-fall", action="store_true", help="put a fallen character back onto the reference")
@@ -700,9 +737,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     evaluate = sub.add_parser("eval", help="evaluate models").add_subparsers(dest="eval_command", required=True)
     p = evaluate.add_parser("tracker", help="success rate and errors of a tracker on references")
-    p.add_argument("policy", help="policy folder (policies/tracker) or a training run folder")
+    p.add_argument("policy", help="policy folder, packaged policy by name (policies/tracker, tracker) or a training run folder")
     p.add_argument("--motions", default="locomotion", help="motion library .npz, or 'locomotion' (held-out split of the cache)")
-    p.add_argument("--max-clips", type=int)
+    p.add_argument("--max-clips", type=int, help="evaluate on this many clips drawn at random across the library")
+    p.add_argument("--seed", type=int, default=0, help="the draw of --max-clips")
     p.add_argument("--json", help="write the full report (per clip) to this file")
     p.add_argument("--videos", help="folder for videos of the best and the worst episode")
     p.add_argument("--max-seconds", type=float, default=10.0, help="episode length limit (0: each reference to its end)")
@@ -736,13 +774,32 @@ def build_parser() -> argparse.ArgumentParser:
     p = export.add_parser("tracker", help="copy a run's model and statistics into a self-describing policy folder")
     p.add_argument("run")
     p.add_argument("-o", "--output", required=True)
-    p.add_argument("--checkpoint", default="best", choices=["best", "latest"])
+    p.add_argument(
+        "--checkpoint",
+        choices=["best", "latest", "final"],
+        help="best: the evaluation's best; latest: the newest checkpoint; final: the model saved when training ended "
+        "(default: best, or final when the run has no best model)",
+    )
+    p.add_argument(
+        "--onnx", action="store_true", help="also write policy.onnx: observation normalisation and policy in one graph"
+    )
     p.set_defaults(func=cmd_export_tracker)
     return parser
 
 
+def _negative_goals(argv: list[str]) -> list[str]:
+    """``--goal -2,3`` as typed: argparse takes a value that starts with '-' for an option unless it is one number."""
+    out: list[str] = []
+    for token in argv:
+        if out and out[-1] == "--goal" and re.match(r"-[\d.]", token):
+            out[-1] = f"--goal={token}"
+        else:
+            out.append(token)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(_negative_goals(sys.argv[1:] if argv is None else argv))
     try:
         return args.func(args)
     except (ValueError, KeyError, FileNotFoundError, RuntimeError) as exc:

@@ -200,6 +200,7 @@ class Controller:
         self.reached: list[float | None] = [None] * len(self.goals)
         self.closest = [np.inf] * len(self.goals)
         self.log = ControllerLog()
+        self.ended = "time_out"  # why the last run ended (see summary)
         self.clip = self._make_clip(self.positions)
         library = MotionLibrary([self.clip])
         self.env = TrackingEnv(
@@ -435,15 +436,27 @@ class Controller:
             "info": info,
         }
 
-    def run(self, duration: float | None = None, stop_when_done: bool = True, stop_on_fall: bool = True) -> dict:
+    def run(
+        self, duration: float | None = None, stop_when_done: bool = True, stop_on_fall: bool = True, show_progress: bool = False
+    ) -> dict:
         """Step until the log holds the duration (or every goal is reached, or a fall is kept without reset);
-        returns the summary."""
+        returns the summary, whose ``ended`` says which."""
+        from hsn_sim.progress import progress
+
         duration = duration or self.duration or 60.0
+        total = int(round(duration * CONTROL_HZ))
         began = time.perf_counter()
-        while len(self.log.qpos) < int(round(duration * CONTROL_HZ)):  # rewinds take steps back
-            result = self.step()
-            if (stop_when_done and self.done) or (result["fell"] and stop_on_fall and not self.config.reset_on_fall):
-                break
+        self.ended = "time_out"
+        with progress(total=total, desc="simulating", unit=" steps", disable=not show_progress, leave=False) as bar:
+            while len(self.log.qpos) < total:  # rewinds take steps back
+                result = self.step()
+                bar.update(len(self.log.qpos) - bar.n)  # a rewind takes it back
+                if stop_when_done and self.done:
+                    self.ended = "all_goals_reached"
+                    break
+                if result["fell"] and stop_on_fall and not self.config.reset_on_fall:
+                    self.ended = "fall_kept"
+                    break
         return self.summary(time.perf_counter() - began)
 
     def simulated(self) -> ReferenceTrajectory:
@@ -467,6 +480,7 @@ class Controller:
                 for g, t, c in zip(self.goals, self.reached, self.closest, strict=True)
             ],
             "all_goals_reached": self.done,
+            "ended": self.ended,  # all_goals_reached, fall_kept (a fall neither rewound nor reset), time_out, or viewer_closed
             "falls": self.log.falls,
             "rewinds": self.log.rewinds,
             "physics_errors": self.log.physics_errors,

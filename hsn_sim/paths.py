@@ -50,3 +50,17 @@ def policies_dir() -> Path:
     if packaged.is_dir():
         return packaged
     return Path(__file__).resolve().parent.parent / "policies"
+
+
+def packaged_or_path(spec: str | Path) -> Path:
+    """A folder or file as given, or else a pretrained artifact by name ('tracker', 'policies/tracker'),
+    so that the README's commands work from any directory."""
+    path = Path(spec).expanduser()
+    if path.exists():
+        return path
+    parts = path.parts[1:] if path.parts[:1] == ("policies",) else path.parts
+    packaged = policies_dir().joinpath(*parts) if parts and not path.is_absolute() else None
+    if packaged is not None and packaged.exists():
+        return packaged
+    known = sorted(p.name for p in policies_dir().iterdir() if p.is_dir())
+    raise FileNotFoundError(f"{spec}: no such file or folder, nor a pretrained artifact (packaged: {', '.join(known)})")

@@ -106,6 +106,14 @@ class MotionLibrary:
     def __len__(self) -> int:
         return len(self.clips)
 
+    def subset(self, n: int, seed: int = 0) -> MotionLibrary:
+        """``n`` clips drawn at random across the library (its order is alphabetical, so the first ``n``
+        would be one dataset's), kept in library order."""
+        if n >= len(self.clips):
+            return self
+        picks = np.sort(np.random.default_rng(seed).choice(len(self.clips), n, replace=False))
+        return MotionLibrary([self.clips[i] for i in picks], self.weights[picks])
+
     @property
     def frames(self) -> int:
         return sum(len(c) for c in self.clips)
@@ -139,10 +147,20 @@ class MotionLibrary:
         return cls([make_clip(r, n, h) for r, n in zip(refs, names, strict=True)], weights)
 
     @classmethod
-    def from_motions(cls, motions: list[Motion], weights=None) -> MotionLibrary:
+    def from_motions(cls, motions: list[Motion], weights=None, show_progress: bool = False) -> MotionLibrary:
+        from hsn_sim.progress import progress
+
         ik = Retargeter()
-        refs = [ReferenceTrajectory.from_motion(m, ik) for m in motions]
+        bar = progress(motions, desc="retargeting clips (IK)", unit=" clips", disable=not show_progress)
+        refs = [ReferenceTrajectory.from_motion(m, ik) for m in bar]
         return cls.from_references(refs, [str(m.provenance.get("source", f"motion{i}")) for i, m in enumerate(motions)], weights)
+
+    @classmethod
+    def packaged(cls) -> MotionLibrary:
+        """The clips that need no download (:mod:`hsn_sim.data.packaged`): straight and curved walks and runs."""
+        from hsn_sim.data.packaged import packaged_motions
+
+        return cls.from_motions(packaged_motions())
 
     def save(self, path: str | Path) -> None:
         """One .npz with every clip (for fast loading in training processes)."""

@@ -48,6 +48,9 @@ position error exceeds ``termination_distance`` (0.3 m), or the physics diverges
 (``info["physics_error"]``, reward 0). ``truncated``: the reference ran out, or the time limit
 (``max_episode_steps`` of the registration, through gymnasium's ``TimeLimit``).
 
+``motions``: a MotionLibrary or the path of a saved one; by default (``gym.make("hsn_sim/Track-v0")``)
+the packaged clips, the pybullet package's DeepMimic walk and run (``MotionLibrary.packaged``).
+
 Version history: v0, first release.
 """
 
@@ -119,7 +122,7 @@ class TrackingEnv(gym.Env):
 
     def __init__(
         self,
-        motions: MotionLibrary | str,
+        motions: MotionLibrary | str | None = None,
         future_frames: int = 2,
         termination_distance: float = 0.3,
         phase_obs: bool = False,
@@ -129,7 +132,9 @@ class TrackingEnv(gym.Env):
         failure_weighted: bool = True,
     ):
         super().__init__()
-        if isinstance(motions, str):
+        if motions is None:
+            motions = MotionLibrary.packaged()
+        elif isinstance(motions, str):
             motions = MotionLibrary.load(motions)
         if not isinstance(motions, MotionLibrary):
             raise TypeError(f"motions must be a MotionLibrary or the path of a saved one, got {type(motions).__name__}")

@@ -29,6 +29,7 @@ from hsn_sim.generator.features import N_FEATURES, window_features
 from hsn_sim.generator.style import WINDOW, StyleModel
 from hsn_sim.metrics import foot_skating, ground_metrics
 from hsn_sim.motion import Motion
+from hsn_sim.progress import progress
 
 
 def full_windows(ds: Dataset, split: str, group_prefix: str = "", stride: int = WINDOW) -> list[Window]:
@@ -46,7 +47,7 @@ def root_relative(positions: np.ndarray) -> np.ndarray:
 def reconstruction_error(model: StyleModel, ds: Dataset, windows: list[Window]) -> float:
     """Mean per-joint position error (m), root-relative, of reconstruct() over the windows."""
     errors = []
-    for w in windows:
+    for w in progress(windows, desc="reconstruction", unit=" windows", leave=False):
         motion = ds.window_motion(w)
         out = model.reconstruct(motion)
         errors.append(np.linalg.norm(root_relative(out.positions) - root_relative(motion.positions), axis=-1).mean())
@@ -121,7 +122,8 @@ def diversity(
     """Mean over ``contents`` random content windows of the std over ``samples`` outputs (random style
     windows) of root-relative joint coordinates (m), averaged over joints, coordinates and frames."""
     spreads = []
-    for c in rng.choice(len(windows), min(contents, len(windows)), replace=False):
+    picks = rng.choice(len(windows), min(contents, len(windows)), replace=False)
+    for c in progress(picks, desc=f"diversity ({samples} styles each)", unit=" contents", leave=False):
         x = ds.window_motion(windows[c])
         styles = rng.choice(len(windows), samples, replace=False)
         outs = np.stack([root_relative(model.transfer(x, ds.window_motion(windows[s])).positions) for s in styles])
@@ -189,7 +191,7 @@ def evaluate_style(
         if ds.clips[test_w[a].clip].style != ds.clips[test_w[b].clip].style:
             chosen.append((int(a), int(b)))
     outputs, x_feats, y_feats = [], [], []
-    for a, b in chosen:
+    for a, b in progress(chosen, desc="style transfer", unit=" pairs", leave=False):
         x, y = ds.window_motion(test_w[a]), ds.window_motion(test_w[b])
         outputs.append(model.transfer(x, y))
         x_feats.append(test_feats[a])

@@ -155,14 +155,18 @@ class HierarchicalGenerator:
             raise ValueError("a style was asked for but this generator has no style model")
         if isinstance(style, Motion):
             return style
+        known = sorted({self.bank.label(i, "style") for i in range(len(self.bank))} - {None})
+        if not known:
+            raise ValueError(
+                f"style {style!r} needs style labels, and memory bank {self.bank.name!r} has none: labels come with "
+                "imported labelled data (hsn-sim data download bandai; hsn-sim data import); without it, "
+                "give a motion file as the style"
+            )
         if style == "random":
             labelled = [i for i in range(len(self.bank)) if self.bank.label(i, "style")]
-            if not labelled:
-                raise ValueError(f"memory bank {self.bank.name!r} has no window with a style label")
             return self.bank.motion(int(rng.choice(labelled)))
         candidates = self.bank.style_windows(style)
         if len(candidates) == 0:
-            known = sorted({self.bank.label(i, "style") for i in range(len(self.bank))} - {None})
             raise ValueError(f"no window of style {style!r} in the memory bank; styles there: {known}")
         return self.bank.motion(int(rng.choice(candidates)))
 

@@ -17,7 +17,6 @@ points are the sub-goals, a goal farther than d_max is reached by several segmen
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -295,30 +294,9 @@ def check_goals(goals) -> np.ndarray:
     return goals
 
 
-PACKAGED_CLIPS = {"walk": "humanoid3d_walk.txt", "run": "humanoid3d_run.txt"}
-PACKAGED_TURNS = np.radians([-24.0, -12.0, 0.0, 12.0, 24.0])  # extra heading change per gait cycle
+def packaged_bank(length: int = 120, stride: int = 10, contents=None) -> MemoryBank:
+    """A memory bank that needs no download: the packaged clips (:mod:`hsn_sim.data.packaged`)."""
+    from hsn_sim.data.packaged import PACKAGED_CLIPS, packaged_motions
 
-
-def packaged_bank(length: int = 120, stride: int = 10) -> MemoryBank:
-    """A memory bank that needs no download: the DeepMimic walk and run cycles that the ``pybullet``
-    package ships (MIT licence), read and retargeted by hsn_sim's own importer, each looping cycle
-    unrolled to 12 s while turning by a fixed angle per cycle (-24, -12, 0, 12, 24 degrees), so
-    that the bank holds straight and curved walks and runs."""
-    try:
-        import pybullet_data
-    except ImportError:
-        raise FileNotFoundError(
-            "no imported dataset and no pybullet package for its built-in clips; run 'hsn-sim data import PATH'"
-        ) from None
-    from hsn_sim.io.load import load_motion
-
-    folder = Path(pybullet_data.getDataPath()) / "data" / "motions"
-    motions = []
-    for content, name in PACKAGED_CLIPS.items():
-        cycle = load_motion(folder / name)
-        for turn in PACKAGED_TURNS:
-            m = cycle.unrolled(12 * int(cycle.fps), turn=float(turn))
-            m.provenance.update(source=f"pybullet:{name}:turn{np.degrees(turn):+.0f}", content=f"deepmimic_{content}", style=None)
-            motions.append(m)
-    ds = Dataset.from_motions(motions, group="pybullet")
+    ds = Dataset.from_motions(packaged_motions(contents or tuple(PACKAGED_CLIPS)), group="pybullet")
     return MemoryBank.from_dataset(ds, split=None, length=length, stride=stride)

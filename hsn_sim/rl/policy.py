@@ -103,6 +103,9 @@ class TrackerPolicy:
 
 def export_policy(model_zip: Path, stats: Path, out: Path, config: dict, extra: dict | None = None) -> Path:
     """Copy a trained model and its statistics into a self-describing policy folder."""
+    missing = [str(p) for p in (model_zip, stats) if not Path(p).is_file()]
+    if missing:  # checked before the folder is made, so a failed export leaves nothing behind
+        raise FileNotFoundError(f"cannot export: {', '.join(missing)} not found")
     out.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(model_zip, out / "model.zip")
     shutil.copyfile(stats, out / "vecnormalize.pkl")
@@ -119,4 +122,56 @@ def export_policy(model_zip: Path, stats: Path, out: Path, config: dict, extra: 
         **(extra or {}),
     }
     (out / "policy.json").write_text(json.dumps(meta, indent=1))
+    return out
+
+
+ONNX_OPSET = 17
+ONNX_FILE = "policy.onnx"
+
+
+def export_onnx(folder: str | Path, opset: int = ONNX_OPSET) -> Path:
+    """Write ``policy.onnx`` into a policy folder: one graph from the raw observation (``obs``, (N, D) float32)
+    to the deterministic action (``action``, clipped to the action space, as :meth:`TrackerPolicy.act`),
+    the observation normalisation (VecNormalize's mean, variance, epsilon and clip) included. The opset is
+    recorded in ``policy.json``."""
+    import torch
+
+    folder = Path(folder)
+    policy = TrackerPolicy.load(folder)
+    norm, sb3 = policy.normalizer, policy.model.policy
+    space = policy.model.action_space
+
+    class Graph(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            as_tensor = lambda a: torch.as_tensor(np.asarray(a), dtype=torch.float32)  # noqa: E731
+            self.register_buffer("mean", as_tensor(norm.obs_rms.mean))
+            self.register_buffer("std", as_tensor(np.sqrt(norm.obs_rms.var + norm.epsilon)))
+            self.register_buffer("low", as_tensor(space.low))
+            self.register_buffer("high", as_tensor(space.high))
+            self.clip = float(norm.clip_obs)
+            self.sb3 = sb3
+
+        def forward(self, obs):
+            x = torch.clamp((obs - self.mean) / self.std, -self.clip, self.clip) if norm.norm_obs else obs
+            latent = self.sb3.mlp_extractor.forward_actor(self.sb3.extract_features(x, self.sb3.pi_features_extractor))
+            return torch.minimum(torch.maximum(self.sb3.action_net(latent), self.low), self.high)
+
+    graph = Graph().eval()
+    out = folder / ONNX_FILE
+    example = torch.zeros(1, policy.model.observation_space.shape[0])
+    with torch.no_grad():
+        torch.onnx.export(
+            graph,
+            (example,),
+            str(out),
+            input_names=["obs"],
+            output_names=["action"],
+            dynamic_axes={"obs": {0: "batch"}, "action": {0: "batch"}},
+            opset_version=opset,
+            dynamo=False,  # the TorchScript exporter needs no onnxscript
+        )
+    meta = json.loads((folder / "policy.json").read_text())
+    meta["onnx"] = {"file": ONNX_FILE, "opset": opset, "input": "obs", "output": "action", "includes": "observation normalisation"}
+    (folder / "policy.json").write_text(json.dumps(meta, indent=1))
     return out

@@ -350,6 +350,9 @@ def build_library(
         raise ValueError(f"no {split} clips with content {contents} in {cache}")
     if max_clips and len(picks) > max_clips:
         picks = sorted(np.random.default_rng(seed).choice(picks, max_clips, replace=False).tolist())
-    library = MotionLibrary.from_motions([ds.motion(i) for i in picks])
+    from hsn_sim.progress import progress
+
+    motions = [ds.motion(i) for i in progress(picks, desc=f"reading {split} clips", unit=" clips")]
+    library = MotionLibrary.from_motions(motions, show_progress=True)
     library.save(out)
     return library

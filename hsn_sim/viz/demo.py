@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from hsn_sim.envs.track import CONTROL_HZ
+from hsn_sim.progress import progress
 from hsn_sim.viz.render import NoDisplayError, OffscreenRenderer, VideoSettings, add_ghost, has_display
 
 
@@ -28,11 +29,11 @@ def record_video(
     step of the motion it kept (falls it rewound are not in it); returns the summary."""
     import imageio.v2 as imageio
 
-    summary = controller.run(duration)
+    summary = controller.run(duration, show_progress=True)
     renderer = OffscreenRenderer(settings or VideoSettings())
     try:
         with imageio.get_writer(path, fps=CONTROL_HZ, codec="libx264", quality=7, macro_block_size=16) as writer:
-            for step, qpos in enumerate(controller.log.qpos):
+            for step, qpos in enumerate(progress(controller.log.qpos, desc=f"rendering {path}", unit=" frames", leave=False)):
                 reference = controller.reference_at(step) if ghost else None
                 writer.append_data(renderer.frame(qpos, reference, markers=_markers(controller, step)))
     finally:
@@ -111,4 +112,5 @@ def run_viewer(controller, duration: float) -> dict:
                     scene.ngeom += 1
             viewer.sync()
             time.sleep(max(0.0, 1.0 / CONTROL_HZ - (time.perf_counter() - tick)))
+        controller.ended = "time_out" if state["step"] >= total else "viewer_closed"
     return controller.summary(time.perf_counter() - began)
