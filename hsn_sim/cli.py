@@ -50,6 +50,12 @@ def cmd_data_import(args) -> int:
         )
     for path, error in report.failed:
         console.print(f"[red]skipped[/red] {path}: {error}")
+    auto = [c.path for c in report.clips if c.joint_map == "auto"]
+    if auto:
+        console.print(
+            f"{len(auto)} files mapped from their joint names (no built-in map fits them); "
+            f"the mapping chosen: hsn-sim data joints {root / auto[0] if (root / auto[0]).is_file() else auto[0]}"
+        )
     console.print(
         f"{len(report.clips)} motion files, {sum(c.frames for c in report.clips)} frames imported into {cache / report.name} "
         f"in {report.seconds:.1f} s; {len(report.failed)} skipped"
@@ -126,6 +132,22 @@ def cmd_data_preview(args) -> int:
     motion = load_motion(args.file, source=args.source, joint_map=args.joint_map, fps=args.fps, character=args.character)
     out = preview_strip(motion, args.output, frames=args.frames)
     print(f"{out}: {args.frames} frames of {motion}")
+    return 0
+
+
+def cmd_data_joints(args) -> int:
+    from hsn_sim.automap import auto_joint_map, format_table
+    from hsn_sim.io.load import SOURCE_MAPS, read_source
+    from hsn_sim.retarget import detect_joint_map, load_joint_map
+
+    src = read_source(args.file, character=args.character)
+    jm = load_joint_map(args.joint_map) if args.joint_map else detect_joint_map(src, SOURCE_MAPS[args.source])
+    if jm.name == "auto":
+        print(f"{args.file}: joint map found from the joint names and tree (canonical joint <- source joint):")
+        print(format_table(auto_joint_map(src)[1]))
+    else:
+        print(f"{args.file}: joint map {jm.name!r} ({jm.description})")
+        print(format_table([(k, v if isinstance(v, str) else str(v)) for k, v in jm.joints.items()]))
     return 0
 
 
@@ -603,6 +625,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sha256", help="expected SHA-256 of the file given by --url")
     p.add_argument("--dest", help=f"folder to write to (default: ${DATA_ENV}/<dataset>)")
     p.set_defaults(func=cmd_data_download)
+
+    p = data.add_parser("joints", help="the joint map a motion file gets: built-in, or found from its joint names")
+    p.add_argument("file")
+    _add_motion_source_args(p)
+    p.set_defaults(func=cmd_data_joints)
 
     p = data.add_parser("preview", help="stick-figure strip of a motion file as a PNG")
     p.add_argument("file")

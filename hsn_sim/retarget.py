@@ -123,19 +123,15 @@ def load_joint_map(name_or_path: str | Path) -> JointMap:
 
 
 def detect_joint_map(source: SourceMotion, candidates=BUILTIN_MAPS) -> JointMap:
-    """The first built-in map whose source joints are all present; otherwise a clear refusal."""
-    maps = [load_joint_map(c) for c in candidates]
-    for jm in maps:
+    """The first built-in map whose source joints are all present; else one found from the joint names and
+    tree (:mod:`hsn_sim.automap`), which refuses clearly what it cannot map."""
+    from hsn_sim.automap import auto_joint_map
+
+    for name in candidates:
+        jm = load_joint_map(name)
         if not jm.missing_in(source.names):
             return jm
-    best = min(maps, key=lambda m: len(m.missing_in(source.names)))
-    raise MotionFileError(
-        source.path,
-        "no built-in joint map fits this skeleton; give one with --joint-map FILE. "
-        f"Closest map {best.name!r} lacks source joints {best.missing_in(source.names)} for canonical joints "
-        f"{[k for k, v in best.joints.items() if (v if isinstance(v, str) else '') in best.missing_in(source.names)]}. "
-        f"Source joints found: {', '.join(source.names)}",
-    )
+    return auto_joint_map(source)[0]
 
 
 def source_points(source: SourceMotion, joint_map: JointMap, skeleton: Skeleton | None = None) -> np.ndarray:

@@ -172,6 +172,12 @@ def export_onnx(folder: str | Path, opset: int = ONNX_OPSET) -> Path:
             dynamo=False,  # the TorchScript exporter needs no onnxscript
         )
     meta = json.loads((folder / "policy.json").read_text())
-    meta["onnx"] = {"file": ONNX_FILE, "opset": opset, "input": "obs", "output": "action", "includes": "observation normalisation"}
+    meta["onnx"] = {
+        "file": ONNX_FILE,
+        "opset": opset,
+        "input": "obs",
+        "output": "action",
+        "includes": "observation normalisation",
+    }
     (folder / "policy.json").write_text(json.dumps(meta, indent=1))
     return out
