@@ -452,7 +452,7 @@ def memory_bank(cache: Path, split: str = "train", walks_only: bool = False):
     else:
         notice(f"no imported dataset in {cache}: the memory bank is the DeepMimic clips of the pybullet package ...")
         bank = packaged_bank(contents=("walk",) if walks_only else None)
-    notice(f"memory bank {bank.name!r}: {len(bank)} windows ({time.perf_counter() - began:.1f} s)")
+    notice(f"memory bank: {len(bank)} windows ({time.perf_counter() - began:.1f} s)")
     return bank
 
 

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
-import venv
 import zipfile
 from pathlib import Path
 
@@ -36,17 +36,20 @@ def test_wheel_contains_the_model(wheel):
 
 
 def test_installed_package_finds_its_model_from_anywhere(wheel, tmp_path):
-    env = tmp_path / "venv"
-    venv.EnvBuilder(system_site_packages=True, with_pip=True).create(env)
-    python = env / "bin" / "python"
-    subprocess.run([str(python), "-m", "pip", "install", "-q", "--no-deps", "--force-reinstall", str(wheel)], check=True)
+    """The wheel installed into a folder of its own, run by this interpreter (inside a virtual environment or
+    not, its dependencies stay importable) from a directory that is not the checkout."""
+    target = tmp_path / "site"
+    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target", str(target), str(wheel)], check=True)
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     code = (
-        "from hsn_sim.skeleton import canonical; from hsn_sim.paths import policies_dir; "
-        "s = canonical(); print(s.source); print(s.num_joints); print(policies_dir())"
+        "import hsn_sim; from hsn_sim.skeleton import canonical; from hsn_sim.paths import policies_dir; "
+        "s = canonical(); print(hsn_sim.__file__); print(s.source); print(s.num_joints); print(policies_dir())"
     )
-    out = subprocess.run([str(python), "-c", code], cwd=elsewhere, capture_output=True, text=True, check=True).stdout.split()
-    assert out[1] == "21"
-    assert str(env) in out[0] and out[0].endswith("hsn_sim/assets/humanoid.xml")
-    assert str(env) in out[2] and out[2].endswith("hsn_sim/policies")
+    env = {**os.environ, "PYTHONPATH": str(target)}  # ahead of site-packages, where a development install may sit
+    out = subprocess.run([sys.executable, "-c", code], cwd=elsewhere, env=env, capture_output=True, text=True, check=True)
+    module, model, joints, policies = out.stdout.split()
+    assert module.startswith(str(target))  # the installed copy, not the checkout
+    assert joints == "21"
+    assert model.startswith(str(target)) and model.endswith("hsn_sim/assets/humanoid.xml")
+    assert policies.startswith(str(target)) and policies.endswith("hsn_sim/policies")
