@@ -82,7 +82,7 @@ class ControllerLog:
     body_error: list = field(default_factory=list)
     plan_seconds: list = field(default_factory=list)
     falls: int = 0  # falls kept
-    rewinds: int = 0  # falls undone by rewinding
+    rewinds: int = 0  # rewinds made: a fall that comes back within a second is rewound again, and each counts
     underruns: int = 0
     physics_errors: list = field(default_factory=list)
 
