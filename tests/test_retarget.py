@@ -80,7 +80,7 @@ def test_unmappable_skeleton_lists_missing_and_found(tmp_path):
     with pytest.raises(MotionFileError) as info:
         detect_joint_map(src)
     message = str(info.value)
-    assert "odd.bvh" in message and "Source joints found: A, B, B_end" in message and "lacks source joints" in message
+    assert "odd.bvh" in message and "Source joints found: A, B, B_end" in message and "no left knee" in message
 
 
 def test_user_joint_map_file(tmp_path, mocap):

@@ -160,7 +160,9 @@ class MotionLibrary:
         """The clips that need no download (:mod:`hsn_sim.data.packaged`): straight and curved walks and runs."""
         from hsn_sim.data.packaged import packaged_motions
 
-        return cls.from_motions(packaged_motions())
+        return cls.from_motions(
+            packaged_motions(turns=np.radians([-30.0, -15.0, 0.0, 15.0, 30.0]))
+        )  # 10 clips: a few seconds of IK
 
     def save(self, path: str | Path) -> None:
         """One .npz with every clip (for fast loading in training processes)."""
