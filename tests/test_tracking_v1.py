@@ -165,8 +165,8 @@ def test_bad_actions_and_options_are_refused(library):
     bad[4] = np.nan
     with pytest.raises(ValueError, match=r"NaN or inf at \(env, actuator\) \[\[0, 4\]\]"):
         env.step(bad)
-    with pytest.raises(ValueError, match="clip 9 outside the library's clips 0..2"):
-        env.reset(options={"clip": 9})
+    with pytest.raises(ValueError, match="clip 11 outside the library.s clips 0..10"):
+        env.reset(options={"clip": 11})
     with pytest.raises(ValueError, match="clip -1 outside"):
         env.reset(options={"clip": -1})
     with pytest.raises(ValueError, match="start frame 500 outside"):
@@ -208,7 +208,7 @@ def test_start_sampler_follows_failures_with_a_uniform_floor(library):
     sampler = StartSampler(bank, SamplingConfig(uniform_share=0.25, preceding_weight=0.5), 30)
     n = len(sampler)
     assert np.allclose(sampler.probabilities(), sampler.base)
-    assert np.allclose(np.bincount(sampler.bin_clip, weights=sampler.base), 1 / 3)  # the clips' weights are equal
+    assert np.allclose(np.bincount(sampler.bin_clip, weights=sampler.base), 1 / len(library))  # the clips' weights are equal
     sampler.record([(1, 0, 95, True)])  # clip 1, failed at frame 95: bin 3 of that clip (30-frame bins)
     b = sampler.clip_first_bin[1] + 3
     p = sampler.probabilities()

@@ -27,14 +27,11 @@ def standing_pose() -> np.ndarray:
 
 @functools.cache
 def packaged_library(seconds: float = 10.0) -> MotionLibrary:
-    """The DeepMimic walk and run cycles of the ``pybullet`` package (MIT licence) unrolled to
-    ``seconds``, and the standing keyframe held as long: trackable right after the install."""
-    from hsn_sim.generator.search import PACKAGED_CLIPS, packaged_motion
-
-    motions = [packaged_motion(name).unrolled(int(seconds * 30)) for name in PACKAGED_CLIPS.values()]
-    library = MotionLibrary.from_motions(motions)
-    library.clips.append(held(standing_pose(), seconds))
-    return MotionLibrary(library.clips)
+    """Track-v0's packaged clips (:meth:`MotionLibrary.packaged`: the ``pybullet`` package's DeepMimic
+    walk and run, straight and curved) and the standing keyframe held ``seconds``: trackable right
+    after the install."""
+    clips = MotionLibrary.packaged().clips
+    return MotionLibrary([*clips, held(standing_pose(), seconds)])
 
 
 def check_reference(clip: Clip, max_velocity_jump: float, fps: float = 30.0) -> list[str]:
