@@ -220,3 +220,47 @@ def test_start_sampler_follows_failures_with_a_uniform_floor(library):
     draws = [sampler.sample(rng) for _ in range(4000)]
     in_bin = np.mean([c == 1 and 90 <= f < 120 for c, f in draws])
     assert in_bin == pytest.approx(p[b], abs=0.03)
+
+
+def test_a_v1_run_validates_checkpoints_its_sampler_and_resumes(library, tmp_path, monkeypatch):
+    from stable_baselines3 import PPO
+
+    from hsn_sim.rl.train import TrackerConfig, train_tracker
+
+    library.save(tmp_path / "lib.npz")
+    config = TrackerConfig(
+        motions=str(tmp_path / "lib.npz"),
+        eval_motions=str(tmp_path / "lib.npz"),
+        n_envs=4,
+        n_steps=32,
+        batch_size=64,
+        n_epochs=1,
+        net_arch=[32, 32],
+        timesteps=256,
+        checkpoint_every=128,
+        eval_every=128,
+        validation_clips=2,
+        log_folder=str(tmp_path / "runs"),
+    )
+    run = train_tracker(config, progress_bar=False)
+    assert run.name == "Track-v1_1"
+    for name in ("Track-v1.zip", "vecnormalize.pkl", "best_model.zip", "best_vecnormalize.pkl", "validation.csv"):
+        assert (run / name).is_file(), name
+    rows = (run / "validation.csv").read_text().splitlines()
+    assert rows[0].startswith("steps,wall_seconds,success_rate") and [r.split(",")[0] for r in rows[1:]] == ["128", "256"]
+    with np.load(run / "checkpoints" / "rl_model_sampling_256_steps.npz") as f:
+        saved = dict(f)
+    assert saved["attempts"].sum() > 0  # episodes ended and were recorded
+
+    loaded = {}
+    original = StartSampler.load_state
+
+    def spying(self, state):
+        original(self, state)
+        loaded["attempts"] = self.attempts.copy()
+
+    monkeypatch.setattr(StartSampler, "load_state", spying)
+    train_tracker(config, resume=str(run), progress_bar=False, timesteps=384)
+    assert np.array_equal(loaded["attempts"], saved["attempts"])  # the sampler resumed with its statistics
+    assert PPO.load(run / "Track-v1.zip").num_timesteps == 384
+    assert len((run / "validation.csv").read_text().splitlines()) == 4

@@ -1,4 +1,5 @@
-"""Tracker training end to end on a tiny budget: run layout, checkpoints, exact resume, export, evaluation."""
+"""Tracker training end to end on a tiny budget: run layout, checkpoints, exact resume, export, evaluation
+(Track-v0 here; Track-v1's run is in test_tracking_v1.py)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ import pytest
 from hsn_sim.envs.library import MotionLibrary
 from hsn_sim.io.load import load_motion
 from hsn_sim.rl.policy import TrackerPolicy, export_policy
-from hsn_sim.rl.train import TrackerConfig, check_compatible, latest_checkpoint, train_tracker
+from hsn_sim.rl.train import V0_ENV_ID, TrackerConfig, check_compatible, latest_checkpoint, train_tracker
 
 
 @pytest.fixture(scope="module")
@@ -21,6 +22,8 @@ def tiny_run(mocap, tmp_path_factory):
     MotionLibrary.from_motions([walk]).save(root / "lib.npz")
     config = TrackerConfig(
         motions=str(root / "lib.npz"),
+        env_id=V0_ENV_ID,
+        n_envs=2,
         timesteps=1024,
         n_steps=256,
         batch_size=256,
