@@ -361,6 +361,10 @@ def _goal(text: str):
     return x, y
 
 
+def _names(text: str) -> list[str]:
+    return [t.strip() for t in text.split(",") if t.strip()]
+
+
 def _offsets(text: str) -> list[int]:
     try:
         return [int(v) for v in text.split(",")]
@@ -539,10 +543,10 @@ def cmd_demo(args) -> int:
 def _run_model(run: Path, checkpoint: str | None) -> tuple[Path, Path]:
     """A training run's model and its statistics: ``best`` (the evaluation's best), ``latest`` (the newest
     checkpoint) or ``final`` (saved when training ended); None: the best, or the final one without it."""
-    from hsn_sim.rl.train import RUN_PREFIX, latest_checkpoint
+    from hsn_sim.rl.train import latest_checkpoint, saved_config
 
     best = (run / "best_model.zip", run / "best_vecnormalize.pkl")
-    final = (run / f"{RUN_PREFIX}.zip", run / "vecnormalize.pkl")
+    final = (run / f"{saved_config(run).run_prefix}.zip", run / "vecnormalize.pkl")
     if checkpoint is None:
         checkpoint = "best" if all(p.is_file() for p in best) else "final"
     if checkpoint == "latest":
@@ -572,19 +576,65 @@ def _policy_folder(path: str) -> Path:
     raise FileNotFoundError(f"{path}: neither a policy folder (policy.json) nor a training run (config.yml)")
 
 
+def _evaluation_library(specs: list[str], groups: list[str] | None, log_folder: Path, cache: Path):
+    """The references of ``hsn-sim eval tracker --motions``: a tracker set of the cache ('held_out', the
+    default, or 'validation', every clip, optionally of ``groups``), 'locomotion', a library .npz, or motion
+    files and folders in any format the importer reads."""
+    from hsn_sim.envs.library import MotionLibrary
+    from hsn_sim.rl.libraries import TRACKER_SETS, build_tracker_library
+
+    if len(specs) == 1 and specs[0] in TRACKER_SETS:
+        name = f"eval_{specs[0]}" + ("_" + "_".join(groups) if groups else "") + ".npz"
+        out = log_folder / "libraries" / name
+        if not out.is_file():
+            build_tracker_library(cache, specs[0], out, groups=tuple(groups) if groups else None)
+        return MotionLibrary.load(out)
+    if len(specs) == 1 and (specs[0] == "locomotion" or specs[0].endswith(".npz") and Path(specs[0]).is_file()):
+        return MotionLibrary.load(_library_path(specs[0], "held_out", log_folder, cache))
+    from hsn_sim.io.load import load_motion
+
+    files = []
+    for spec in specs:
+        path = Path(spec)
+        if path.is_dir():
+            files += sorted(p for p in path.rglob("*") if p.is_file())
+        elif path.is_file():
+            files.append(path)
+        else:
+            raise FileNotFoundError(f"{spec}: no such motion file, folder or library")
+    motions, refused = [], []
+    for f in files:
+        try:
+            motions.append(load_motion(f))
+        except Exception as exc:  # any reader's error: the file is listed, the others go on
+            refused.append(f"{f}: {exc}")
+    for line in refused:
+        print(f"skipped {line}", file=sys.stderr)
+    if not motions:
+        raise ValueError(f"no readable motion among {len(files)} file(s)")
+    return MotionLibrary.from_motions(motions, show_progress=True)
+
+
+def _clip_labels(cache: Path) -> dict[str, tuple[str | None, str | None]]:
+    from hsn_sim.data.dataset import Dataset, list_imports
+
+    if not list_imports(cache):
+        return {}
+    return {c.id: (c.content, c.style) for c in Dataset.load(cache).clips}
+
+
 def cmd_eval_tracker(args) -> int:
     import json
 
-    from hsn_sim.envs.library import MotionLibrary
     from hsn_sim.rl.evaluate import evaluate_tracker
     from hsn_sim.rl.policy import TrackerPolicy
 
     policy = TrackerPolicy.load(_policy_folder(args.policy))
     cache = Path(args.cache) if args.cache else cache_dir()
-    library = MotionLibrary.load(_library_path(args.motions, "held_out", Path(args.log_folder), cache))
+    library = _evaluation_library(args.motions, args.groups, Path(args.log_folder), cache)
     if args.max_clips:
         library = library.subset(args.max_clips, seed=args.seed)
-    report = evaluate_tracker(policy, library, max_seconds=args.max_seconds, videos=args.videos)
+    report = evaluate_tracker(policy, library, max_seconds=args.max_seconds, videos=args.videos, labels=_clip_labels(cache))
     text = json.dumps({k: v for k, v in report.items() if k != "per_clip"}, indent=1)
     print(text)
     if args.json:
@@ -793,13 +843,20 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate = sub.add_parser("eval", help="evaluate models").add_subparsers(dest="eval_command", required=True)
     p = evaluate.add_parser("tracker", help="success rate and errors of a tracker on references")
     p.add_argument("policy", help="policy folder, packaged policy by name (policies/tracker, tracker) or a training run folder")
-    p.add_argument("--motions", default="locomotion", help="motion library .npz, or 'locomotion' (held-out split of the cache)")
+    p.add_argument(
+        "--motions",
+        nargs="+",
+        default=["held_out"],
+        help="'held_out' (every clip of the cache's D_R, the default), 'validation', 'locomotion' (60 held-out "
+        "walks, runs and turns), a library .npz, or motion files and folders (any format 'data import' reads)",
+    )
+    p.add_argument("--groups", type=_names, help="with held_out/validation: only these groups, e.g. bandai-namco")
     p.add_argument("--max-clips", type=int, help="evaluate on this many clips drawn at random across the library")
     p.add_argument("--seed", type=int, default=0, help="the draw of --max-clips")
     p.add_argument("--json", help="write the full report (per clip) to this file")
     p.add_argument("--videos", help="folder for videos of the best and the worst episode")
     p.add_argument("--max-seconds", type=float, default=10.0, help="episode length limit (0: each reference to its end)")
-    p.add_argument("--log-folder", default="runs")
+    p.add_argument("--log-folder", default="runs", help="where evaluation libraries are built and kept")
     p.add_argument("--cache")
     p.set_defaults(func=cmd_eval_tracker)
 

@@ -10,7 +10,6 @@ feasibility metrics of the simulated motion (:mod:`hsn_sim.metrics`, on the huma
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -19,27 +18,14 @@ from hsn_sim.envs.library import MotionLibrary
 from hsn_sim.envs.track import CONTROL_HZ, TrackingEnv
 from hsn_sim.metrics import feasibility
 from hsn_sim.rl.policy import TrackerPolicy
+from hsn_sim.rl.rollouts import SUCCESS_ERROR, Episode, summary, track_clips
 from hsn_sim.sim.reference import ReferenceTrajectory
 
-SUCCESS_ERROR = 0.5  # m
 MAX_SECONDS = 10.0
 
 
-@dataclass
-class Episode:
-    clip: str
-    frames: int
-    success: bool
-    fell: bool
-    mean_error: float  # m, global, over joints and frames
-    mean_local_error: float  # m, root-relative
-    max_body_error: float  # m, largest per-frame mean body error
-    root_drift: float  # m, horizontal pelvis distance at the end
-    qpos: np.ndarray
-    reference: np.ndarray  # (T, 21, 3) reference body positions, frames 0..T-1
-
-
 def run_episode(env: TrackingEnv, policy: TrackerPolicy, clip_index: int, max_steps: int) -> Episode:
+    """One Track-v0 episode from the clip's first frame."""
     obs, _ = env.reset(options={"clip": clip_index, "frame": 0})
     clip = env.library.clips[clip_index]
     qpos, sim, ref = [env.data.qpos.copy()], [env.body_pos.copy()], [clip.body_pos[0]]
@@ -64,25 +50,27 @@ def run_episode(env: TrackingEnv, policy: TrackerPolicy, clip_index: int, max_st
     reached = len(sim) - 1 >= steps
     return Episode(
         clip=clip.name,
-        frames=len(sim),
+        steps=len(sim) - 1,
+        target_steps=steps,
         success=bool(reached and not terminated and not fell),
         fell=bool(fell),
+        physics_error=None,
         mean_error=float(errors.mean()),
         mean_local_error=float(local.mean()),
         max_body_error=float(max(body_errors, default=0.0)),
         root_drift=float(np.linalg.norm(sim_arr[-1, 0, :2] - ref_arr[-1, 0, :2])),
         qpos=np.array(qpos),
         reference=ref_arr,
+        reference_qpos=clip.qpos[: len(qpos)],
     )
 
 
-def evaluate_tracker(
-    policy: TrackerPolicy,
-    library: MotionLibrary,
-    max_seconds: float = MAX_SECONDS,
-    videos: str | Path | None = None,
-    progress: bool = True,
-) -> dict:
+def track_episodes(policy: TrackerPolicy, library: MotionLibrary, max_steps: int, progress: bool = True) -> list[Episode]:
+    """Each clip of the library once from its first frame: Track-v1 policies with a batch of
+    environments, Track-v0 policies one episode at a time."""
+    task = policy.task
+    if task is not None:
+        return track_clips(policy.act_batch, library, task, max_steps=max_steps, record=True, progress=progress)
     from tqdm import tqdm
 
     env = TrackingEnv(
@@ -93,36 +81,69 @@ def evaluate_tracker(
         failure_weighted=False,
         phase_obs=bool(policy.meta.get("phase_obs", False)),
     )
+    return [run_episode(env, policy, k, max_steps) for k in tqdm(range(len(library)), desc="tracking", disable=not progress)]
+
+
+def _trajectory(qpos: np.ndarray) -> ReferenceTrajectory:
+    return ReferenceTrajectory.from_qpos(qpos, CONTROL_HZ, np.zeros((len(qpos), 4), bool), np.zeros((len(qpos), 21)))
+
+
+def _mean_feasibility(trajectories: list[ReferenceTrajectory]) -> dict:
+    feas = [feasibility(t) for t in trajectories if len(t) >= 4]
+    return {k: float(np.mean([f[k] for f in feas])) for k in (feas[0] if feas else {})}
+
+
+def _rows(episodes: list[Episode]) -> dict:
+    return {
+        "clips": len(episodes),
+        "success_rate": float(np.mean([e.success for e in episodes])),
+        "mean_joint_error_mm": float(np.mean([e.mean_error for e in episodes]) * 1000),
+    }
+
+
+def evaluate_tracker(
+    policy: TrackerPolicy,
+    library: MotionLibrary,
+    max_seconds: float = MAX_SECONDS,
+    videos: str | Path | None = None,
+    progress: bool = True,
+    labels: dict[str, tuple[str | None, str | None]] | None = None,
+) -> dict:
+    """The report of ``hsn-sim eval tracker``. ``labels``: clip name -> (content, style), for the
+    tables per content and per style. The feasibility metrics of the simulated motion stand beside
+    those of the reference frames it tracked, on the same body points (the foot boxes' corners)."""
     max_steps = int(max_seconds * CONTROL_HZ) if max_seconds else max(len(c) for c in library.clips)
-    episodes = [run_episode(env, policy, k, max_steps) for k in tqdm(range(len(library)), desc="tracking", disable=not progress)]
-    sims = [
-        ReferenceTrajectory.from_qpos(e.qpos, CONTROL_HZ, np.zeros((len(e.qpos), 4), bool), np.zeros((len(e.qpos), 21)))
+    episodes = track_episodes(policy, library, max_steps, progress)
+    sim_feasibility = _mean_feasibility([_trajectory(e.qpos) for e in episodes])
+    ref_feasibility = _mean_feasibility([_trajectory(e.reference_qpos) for e in episodes])
+    report = {
+        **summary(episodes),
+        "tracked_seconds": float(sum(e.steps for e in episodes) / CONTROL_HZ),
+        "feasibility_of_simulation": sim_feasibility,
+        "feasibility_of_reference": ref_feasibility,
+    }
+    if sim_feasibility and ref_feasibility.get("skate_speed"):
+        report["skate_speed_ratio"] = sim_feasibility["skate_speed"] / ref_feasibility["skate_speed"]
+    if labels:
+        for key, column in (("per_content", 0), ("per_style", 1)):
+            groups: dict[str, list[Episode]] = {}
+            for e in episodes:
+                label = labels.get(e.clip, (None, None))[column]
+                if label:
+                    groups.setdefault(label, []).append(e)
+            report[key] = {label: _rows(group) for label, group in sorted(groups.items())}
+    report["per_clip"] = [
+        {
+            "clip": e.clip,
+            "frames": e.steps + 1,
+            "success": e.success,
+            "fell": e.fell,
+            "mean_joint_error_mm": e.mean_error * 1000,
+            "mean_local_joint_error_mm": e.mean_local_error * 1000,
+            "root_drift_m": e.root_drift,
+        }
         for e in episodes
     ]
-    feas = [feasibility(s) for s in sims if len(s) >= 4]
-    keys = feas[0].keys() if feas else []
-    report = {
-        "episodes": len(episodes),
-        "success_rate": float(np.mean([e.success for e in episodes])),
-        "fall_rate": float(np.mean([e.fell for e in episodes])),
-        "mean_joint_error_mm": float(np.mean([e.mean_error for e in episodes]) * 1000),
-        "mean_local_joint_error_mm": float(np.mean([e.mean_local_error for e in episodes]) * 1000),
-        "mean_root_drift_m": float(np.mean([e.root_drift for e in episodes])),
-        "tracked_seconds": float(sum(e.frames - 1 for e in episodes) / CONTROL_HZ),
-        "feasibility_of_simulation": {k: float(np.mean([f[k] for f in feas])) for k in keys},
-        "per_clip": [
-            {
-                "clip": e.clip,
-                "frames": e.frames,
-                "success": e.success,
-                "fell": e.fell,
-                "mean_joint_error_mm": e.mean_error * 1000,
-                "mean_local_joint_error_mm": e.mean_local_error * 1000,
-                "root_drift_m": e.root_drift,
-            }
-            for e in episodes
-        ],
-    }
     if videos is not None:
         report["videos"] = write_best_and_worst(episodes, Path(videos))
     return report
@@ -134,10 +155,9 @@ def write_best_and_worst(episodes: list[Episode], folder: Path) -> dict:
 
     folder.mkdir(parents=True, exist_ok=True)
     ranked = sorted(episodes, key=lambda e: (not e.success, e.mean_error))
-    worst = sorted(episodes, key=lambda e: (e.success, -e.mean_error, e.frames))[0]
+    worst = sorted(episodes, key=lambda e: (e.success, -e.mean_error, e.steps))[0]
     out = {}
     for label, e in (("best", ranked[0]), ("worst", worst)):
-        sim = ReferenceTrajectory.from_qpos(e.qpos, CONTROL_HZ, np.zeros((len(e.qpos), 4), bool), np.zeros((len(e.qpos), 21)))
-        path = write_video(sim, folder / f"{label}.mp4", ghost=e.reference, ghost_mode="over", progress=False)
+        path = write_video(_trajectory(e.qpos), folder / f"{label}.mp4", ghost=e.reference, ghost_mode="over", progress=False)
         out[label] = {"video": str(path), "clip": e.clip, "success": e.success, "mean_joint_error_mm": e.mean_error * 1000}
     return out

@@ -17,10 +17,16 @@ from pathlib import Path
 
 import numpy as np
 
-from hsn_sim.envs.track import OBS_LAYOUT_VERSION, observation_size
+from hsn_sim.envs.track import OBS_LAYOUT_VERSION as V0_LAYOUT
+from hsn_sim.envs.track import observation_size as v0_observation_size
+from hsn_sim.envs.tracking import TrackingConfig
+from hsn_sim.envs.tracking.observations import OBS_LAYOUT_VERSION as V1_LAYOUT
+from hsn_sim.envs.tracking.observations import observation_size
 from hsn_sim.sim.model import load_humanoid
 
-ENV_ID = "hsn_sim/Track-v0"
+ENV_ID = "hsn_sim/Track-v1"
+V0_ENV_ID = "hsn_sim/Track-v0"
+LAYOUTS = {ENV_ID: V1_LAYOUT, V0_ENV_ID: V0_LAYOUT}
 
 
 def package_versions() -> dict:
@@ -50,17 +56,28 @@ class TrackerPolicy:
     path: Path
 
     @property
+    def task(self) -> TrackingConfig | None:
+        """The Track-v1 task it was trained for (None for a Track-v0 policy)."""
+        return TrackingConfig.from_dict(self.meta["task"]) if self.meta["env_id"] == ENV_ID else None
+
+    @property
     def future_frames(self) -> int:
-        return int(self.meta["future_frames"])
+        task = self.task
+        return task.observation.future_frames if task else int(self.meta["future_frames"])
 
     @property
     def far_frames(self) -> tuple[int, ...]:
-        return tuple(self.meta.get("far_frames", ()))
+        task = self.task
+        return task.observation.far_frames if task else tuple(self.meta.get("far_frames", ()))
 
     def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
-        normalized = self.normalizer.normalize_obs(np.asarray(obs, dtype=np.float32)[None])
+        return self.act_batch(np.asarray(obs)[None], deterministic)[0]
+
+    def act_batch(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        """Actions (n, 35) for observations (n, D)."""
+        normalized = self.normalizer.normalize_obs(np.asarray(obs, dtype=np.float32))
         action, _ = self.model.predict(normalized, deterministic=deterministic)
-        return action[0]
+        return action
 
     @classmethod
     def load(cls, folder: str | Path, device: str = "cpu") -> TrackerPolicy:
@@ -78,10 +95,11 @@ class TrackerPolicy:
         except json.JSONDecodeError as exc:
             raise ValueError(f"{meta_path}: corrupt policy description ({exc})") from None
         problems = []
-        if meta.get("env_id") != ENV_ID:
-            problems.append(f"environment {meta.get('env_id')!r} (this hsn_sim has {ENV_ID!r})")
-        if meta.get("obs_layout_version") != OBS_LAYOUT_VERSION:
-            problems.append(f"observation layout v{meta.get('obs_layout_version')} (this hsn_sim has v{OBS_LAYOUT_VERSION})")
+        env_id = meta.get("env_id")
+        if env_id not in LAYOUTS:
+            problems.append(f"environment {env_id!r} (this hsn_sim has {sorted(LAYOUTS)})")
+        elif meta.get("obs_layout_version") != LAYOUTS[env_id]:
+            problems.append(f"observation layout v{meta.get('obs_layout_version')} (this hsn_sim has v{LAYOUTS[env_id]})")
         if meta.get("humanoid_sha256") != load_humanoid().xml_sha256:
             problems.append("another version of assets/humanoid.xml")
         if problems:
@@ -94,7 +112,13 @@ class TrackerPolicy:
             model = PPO.load(folder / "model.zip", device=device)
         except Exception as exc:  # a corrupt zip or pickle can raise almost anything
             raise ValueError(f"{folder}: cannot load the policy files ({type(exc).__name__}: {exc})") from None
-        expected = observation_size(meta["future_frames"], meta.get("phase_obs", False), tuple(meta.get("far_frames", ())))
+        if env_id == ENV_ID:
+            try:
+                expected = observation_size(TrackingConfig.from_dict(meta["task"]).observation)
+            except (KeyError, ValueError, TypeError) as exc:
+                raise ValueError(f"{meta_path}: its task settings do not load ({exc})") from None
+        else:
+            expected = v0_observation_size(meta["future_frames"], meta.get("phase_obs", False), tuple(meta.get("far_frames", ())))
         if model.observation_space.shape != (expected,) or normalizer.obs_rms.mean.shape != (expected,):
             raise ValueError(f"{folder}: observation size {model.observation_space.shape} does not match the layout ({expected})")
         normalizer.training = False
@@ -109,14 +133,21 @@ def export_policy(model_zip: Path, stats: Path, out: Path, config: dict, extra: 
     out.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(model_zip, out / "model.zip")
     shutil.copyfile(stats, out / "vecnormalize.pkl")
+    env_id = config.get("env_id", V0_ENV_ID)
+    if env_id == ENV_ID:
+        settings = {"task": TrackingConfig.from_dict(config["task"]).to_dict()}
+    else:
+        settings = {
+            "future_frames": config["future_frames"],
+            "far_frames": list(config.get("far_frames", [])),
+            "phase_obs": bool(config.get("phase_obs", False)),
+            "termination_distance": config["termination_distance"],
+            "controller_loop_envs": int(config.get("controller_envs", 0)),  # of its training envs, in ControlTrack-v0
+        }
     meta = {
-        "env_id": ENV_ID,
-        "obs_layout_version": OBS_LAYOUT_VERSION,
-        "future_frames": config["future_frames"],
-        "far_frames": list(config.get("far_frames", [])),
-        "phase_obs": bool(config.get("phase_obs", False)),
-        "termination_distance": config["termination_distance"],
-        "controller_loop_envs": int(config.get("controller_envs", 0)),  # of its training envs, in hsn_sim/ControlTrack-v0
+        "env_id": env_id,
+        "obs_layout_version": LAYOUTS[env_id],
+        **settings,
         "humanoid_sha256": load_humanoid().xml_sha256,
         "packages": package_versions(),
         **(extra or {}),

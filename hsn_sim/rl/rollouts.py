@@ -35,6 +35,7 @@ class Episode:
     root_drift: float  # m, horizontal pelvis distance at the end
     qpos: np.ndarray | None = None  # (steps + 1, nq) simulated, when recorded
     reference: np.ndarray | None = None  # (steps + 1, 21, 3) reference body positions, when recorded
+    reference_qpos: np.ndarray | None = None  # (steps + 1, nq) the reference frames tracked, when recorded
 
 
 def track_clips(
@@ -108,6 +109,7 @@ def track_clips(
                 root_drift=float(np.linalg.norm(sim[-1, 0, :2] - ref[-1, 0, :2])),
                 qpos=np.array(qpos[i]) if record else None,
                 reference=ref if record else None,
+                reference_qpos=bank.qpos[bank.start[k] : bank.start[k] + steps + 1] if record else None,
             )
     bar.close()
     return [results[k] for k in clips]
