@@ -1,10 +1,14 @@
-"""Benchmark: the tracking environment and PPO training, beside their references, in one run.
+"""Benchmark: the tracking environments and PPO training on them, beside their references, in one run.
 
-Measures (one process, torch with one thread):
+Measures (one process; torch with one thread, as training runs):
   - raw mj_step rate of the hsn_sim humanoid and of gymnasium's Humanoid-v5,
-  - Track-v0 env steps/s with random actions, split into physics time and the env's own Python time,
-  - SB3 PPO training env steps/s on Track-v0 and on Humanoid-v5 with the same network, n_envs and threads.
-Usage: python scripts/bench_env.py [--library LIB.npz] [--ppo-steps N] [--json out.json]
+  - Track-v0 env steps/s with random actions (one env), split into physics and the env's own Python,
+  - the batched Track-v1 env (N humanoids, physics threads) steps/s with random actions, split the same way,
+  - SB3 PPO training env steps/s: Track-v0 on DummyVecEnv x 2 with its training settings, gymnasium's
+    Humanoid-v5 the same way with the same network, and Track-v1's batched env with its training
+    settings (TrackerConfig's defaults), split per env step into physics, env Python and learner.
+The references are the packaged clips (no data needed) unless --library is given.
+Usage: python scripts/bench_env.py [--library LIB.npz] [--n-envs 64] [--ppo-steps N] [--json out.json]
 """
 
 from __future__ import annotations
@@ -15,12 +19,13 @@ import time
 
 import gymnasium as gym
 import mujoco
+import numpy as np
 import torch
 
 import hsn_sim  # noqa: F401
 from hsn_sim.envs.library import MotionLibrary
-from hsn_sim.io.load import load_motion
-from hsn_sim.paths import data_dir
+from hsn_sim.envs.tracking import BatchedTrackingEnv, TrackingConfig
+from hsn_sim.envs.tracking.references import packaged_library
 
 
 def raw_steps_per_second(model: mujoco.MjModel, seconds: float = 3.0) -> float:
@@ -44,13 +49,65 @@ def env_rate(env: gym.Env, steps: int = 3000) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def ppo_rate(make, steps: int, net_arch) -> float:
+class PhysicsClock:
+    """Wall time the batched env spends in its physics (the thread pool's work, seen from the caller)."""
+
+    def __init__(self, venv: BatchedTrackingEnv):
+        self.seconds = 0.0
+        original = venv.batch.run_physics
+
+        def timed():
+            t = time.perf_counter()
+            original()
+            self.seconds += time.perf_counter() - t
+
+        venv.batch.run_physics = timed
+
+
+class EnvClock:
+    """Wall time spent inside step_wait / reset of a VecEnv (everything but the learner)."""
+
+    def __init__(self, venv):
+        self.seconds = 0.0
+        for name in ("step_wait", "reset"):
+            original = getattr(venv, name)
+
+            def timed(*a, original=original, **k):
+                t = time.perf_counter()
+                out = original(*a, **k)
+                self.seconds += time.perf_counter() - t
+                return out
+
+            setattr(venv, name, timed)
+
+
+def batched_rate(library: MotionLibrary, n_envs: int, steps: int) -> dict:
+    venv = BatchedTrackingEnv(library, n_envs, TrackingConfig(), threads=2)
+    venv.seed(0)
+    venv.reset()
+    clock = PhysicsClock(venv)
+    rng = np.random.default_rng(0)
+    batches = max(steps // n_envs, 1)
+    start = time.perf_counter()
+    for _ in range(batches):
+        venv.step(rng.uniform(-1, 1, (n_envs, 35)).astype(np.float32))
+    total = time.perf_counter() - start
+    env_steps = batches * n_envs
+    return {
+        "steps_per_s": env_steps / total,
+        "physics_us_per_step": clock.seconds / env_steps * 1e6,
+        "python_us_per_step": (total - clock.seconds) / env_steps * 1e6,
+    }
+
+
+def ppo_v0_style(make, steps: int, net_arch) -> float:
+    """Track-v0's training settings (n_steps 2048, batch 512, 5 epochs) on DummyVecEnv x 2."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     venv = VecNormalize(DummyVecEnv([make, make]), norm_reward=False)
     model = PPO(
-        "MlpPolicy", venv, n_steps=2048, batch_size=1024, n_epochs=4, policy_kwargs={"net_arch": net_arch}, seed=0, verbose=0
+        "MlpPolicy", venv, n_steps=2048, batch_size=512, n_epochs=5, policy_kwargs={"net_arch": net_arch}, seed=0, verbose=0
     )
     model.learn(4096)  # warm-up: first rollout and update
     start = time.perf_counter()
@@ -58,17 +115,56 @@ def ppo_rate(make, steps: int, net_arch) -> float:
     return steps / (time.perf_counter() - start)
 
 
+def ppo_v1(library: MotionLibrary, n_envs: int, steps: int) -> dict:
+    """Track-v1's training settings (TrackerConfig's defaults) on the batched env."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from hsn_sim.rl.train import TrackerConfig
+
+    c = TrackerConfig(motions="", n_envs=n_envs)
+    inner = BatchedTrackingEnv(library, n_envs, c.tracking, threads=c.threads)
+    inner.seed(0)
+    physics = PhysicsClock(inner)
+    env = EnvClock(inner)
+    venv = VecNormalize(VecMonitor(inner), norm_reward=False, gamma=c.gamma)
+    model = PPO(
+        "MlpPolicy",
+        venv,
+        learning_rate=c.learning_rate,
+        n_steps=c.n_steps,
+        batch_size=c.batch_size,
+        n_epochs=c.n_epochs,
+        gamma=c.gamma,
+        target_kl=None,  # every epoch runs: the learner's full cost
+        policy_kwargs={"net_arch": {"pi": c.net_arch, "vf": c.net_arch}, "log_std_init": c.log_std_init},
+        seed=0,
+        verbose=0,
+    )
+    model.learn(2 * c.n_steps * n_envs)  # warm-up
+    physics.seconds = env.seconds = 0.0
+    start = time.perf_counter()
+    model.learn(steps, reset_num_timesteps=False)
+    total = time.perf_counter() - start
+    done = model.num_timesteps - 2 * c.n_steps * n_envs
+    return {
+        "steps_per_s": done / total,
+        "physics_us_per_step": physics.seconds / done * 1e6,
+        "env_python_us_per_step": (env.seconds - physics.seconds) / done * 1e6,
+        "learner_us_per_step": (total - env.seconds) / done * 1e6,
+        "settings": {k: getattr(c, k) for k in ("n_envs", "n_steps", "batch_size", "n_epochs", "net_arch", "threads")},
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
-    parser.add_argument("--library", help="MotionLibrary .npz (default: a Bandai-Namco walk from $HSN_SIM_DATA)")
-    parser.add_argument("--ppo-steps", type=int, default=16384)
+    parser.add_argument("--library", help="MotionLibrary .npz (default: the packaged clips)")
+    parser.add_argument("--n-envs", type=int, default=64)
+    parser.add_argument("--ppo-steps", type=int, default=32768)
     parser.add_argument("--json")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    if args.library:
-        library = MotionLibrary.load(args.library)
-    else:
-        library = MotionLibrary.from_motions([load_motion(data_dir() / "bandai-namco-1/data/dataset-1_walk_normal_001.bvh")])
+    library = MotionLibrary.load(args.library) if args.library else packaged_library()
     track = gym.make("hsn_sim/Track-v0", motions=library)
     ref = gym.make("Humanoid-v5")
     out = {}
@@ -81,12 +177,14 @@ def main() -> None:
     total = 1.0 / out["env_steps_track_v0"]
     out["track_v0_physics_ms_per_step"] = physics * 1000
     out["track_v0_python_ms_per_step"] = (total - physics) * 1000
+    out["batched_v1_random_actions"] = batched_rate(library, args.n_envs, 16384)
     net = [512, 256]
-    out["ppo_steps_track_v0"] = ppo_rate(lambda: gym.make("hsn_sim/Track-v0", motions=library), args.ppo_steps, net)
-    out["ppo_steps_humanoid_v5"] = ppo_rate(lambda: gym.make("Humanoid-v5"), args.ppo_steps, net)
+    out["ppo_steps_track_v0"] = ppo_v0_style(lambda: gym.make("hsn_sim/Track-v0", motions=library), args.ppo_steps, net)
+    out["ppo_steps_humanoid_v5"] = ppo_v0_style(lambda: gym.make("Humanoid-v5"), args.ppo_steps, net)
     out["ppo_ratio_track_over_humanoid_v5"] = out["ppo_steps_track_v0"] / out["ppo_steps_humanoid_v5"]
-    for k, v in out.items():
-        print(f"{k:36s} {v:10.3f}")
+    out["ppo_track_v1_batched"] = ppo_v1(library, args.n_envs, args.ppo_steps * 4)
+    out["ppo_ratio_v1_batched_over_v0"] = out["ppo_track_v1_batched"]["steps_per_s"] / out["ppo_steps_track_v0"]
+    print(json.dumps(out, indent=1))
     if args.json:
         with open(args.json, "w") as f:
             json.dump(out, f, indent=1)

@@ -142,16 +142,20 @@ class TrackingBatch:
             self.datas[i].ctrl[:] = target[i]
             if self.steps[i] == self.next_push[i]:
                 self._push(i)
-        if self._pool is None:
-            self._physics(range(self.n))
-        else:
-            list(self._pool.map(self._physics, self._chunks))
+        self.run_physics()
         self.frame += 1
         self.steps += 1
         for i in range(self.n):
             self._gather(i)
             self._check_physics(i)
         return self._evaluate()
+
+    def run_physics(self) -> None:
+        """One control period of every environment, in the thread pool."""
+        if self._pool is None:
+            self._physics(range(self.n))
+        else:
+            list(self._pool.map(self._physics, self._chunks))
 
     def _physics(self, envs) -> None:
         for i in envs:
