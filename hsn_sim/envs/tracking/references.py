@@ -34,15 +34,19 @@ def packaged_library(seconds: float = 10.0) -> MotionLibrary:
     return MotionLibrary([*clips, held(standing_pose(), seconds)])
 
 
+VELOCITY_MISMATCH = 0.5  # m/s, mean: real clips reach 0.45 where fast rotations curve the finite differences
+
+
 def check_reference(clip: Clip, max_velocity_jump: float, fps: float = 30.0) -> list[str]:
     """Problems of a reference: body velocities that are not the finite differences of its body
-    positions (beyond 0.05 m/s on average), and frame-to-frame body velocity changes beyond
-    ``max_velocity_jump`` (m/s; the real data's 99th percentile: a join between clips that jumps)."""
+    positions (beyond ``VELOCITY_MISMATCH`` on average: velocities from another source, frame rate or
+    frame), and a frame-to-frame body velocity change beyond ``max_velocity_jump`` (m/s; see
+    :func:`velocity_jump_percentile`: a join between clips that jumps)."""
     problems = []
     if len(clip) >= 3:
         central = (clip.body_pos[2:] - clip.body_pos[:-2]) * (fps / 2.0)
         mismatch = np.linalg.norm(central - clip.body_vel[1:-1], axis=-1).mean()
-        if mismatch > 0.05:
+        if mismatch > VELOCITY_MISMATCH:
             problems.append(f"{clip.name}: body velocities differ from the positions' finite differences by {mismatch:.3f} m/s")
     if len(clip) >= 2:
         jump = np.linalg.norm(np.diff(clip.body_vel, axis=0), axis=-1).max(axis=1)
@@ -55,6 +59,7 @@ def check_reference(clip: Clip, max_velocity_jump: float, fps: float = 30.0) -> 
 
 
 def velocity_jump_percentile(clips: list[Clip], q: float = 99.0) -> float:
-    """The ``q``th percentile over all frames of the largest frame-to-frame body velocity change."""
-    jumps = np.concatenate([np.linalg.norm(np.diff(c.body_vel, axis=0), axis=-1).max(axis=1) for c in clips if len(c) >= 2])
+    """The ``q``th percentile over clips of each clip's largest frame-to-frame body velocity change
+    (m/s): a generated sequence whose largest change exceeds it jumps more than 99 % of real clips."""
+    jumps = [np.linalg.norm(np.diff(c.body_vel, axis=0), axis=-1).max() for c in clips if len(c) >= 2]
     return float(np.percentile(jumps, q))
