@@ -219,6 +219,23 @@ def _library_path(spec: str, split: str, log_folder: Path, cache: Path) -> str:
     return str(out)
 
 
+def _change_run_libraries(run: Path, args, log_folder: Path, cache: Path) -> None:
+    """A resumed run continues on other libraries (config.yml updated; the change logged in changes.log)."""
+    import time
+
+    import yaml
+
+    saved = yaml.safe_load((run / "config.yml").read_text())
+    changed = {}
+    if args.motions:
+        changed["motions"] = _library_path(args.motions, "train", log_folder, cache)
+    if args.eval_motions:
+        changed["eval_motions"] = _library_path(args.eval_motions, "held_out", log_folder, cache)
+    (run / "config.yml").write_text(yaml.safe_dump({**saved, **changed}, sort_keys=False))
+    with open(run / "changes.log", "a") as f:
+        f.write(f"{time.strftime('%Y-%m-%d %H:%M:%S')} {changed}\n")
+
+
 def cmd_train_tracker(args) -> int:
     from hsn_sim.rl.train import ENV_ID, V0_ENV_ID, TrackerConfig, default_log_folder, train_tracker
 
@@ -244,6 +261,8 @@ def cmd_train_tracker(args) -> int:
         controller_cache=str(cache),
         init_from=args.init_from,
     )
+    if args.resume and (args.motions or args.eval_motions):
+        _change_run_libraries(Path(args.resume), args, log_folder, cache)
     if v1 and (args.phase or args.far_frames):
         from hsn_sim.envs.tracking import TrackingConfig
         from hsn_sim.envs.tracking.config import ObservationConfig

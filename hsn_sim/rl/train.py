@@ -335,7 +335,10 @@ def train_tracker(
         sampling = run / "checkpoints" / f"rl_model_sampling_{steps_done}_steps.npz"
         if sampling.is_file():
             with np.load(sampling) as f:
-                batch_env(envs).batch.sampler.load_state(dict(f))
+                try:
+                    batch_env(envs).batch.sampler.load_state(dict(f))
+                except ValueError as exc:  # the run goes on with another library: its statistics start afresh
+                    print(f"{sampling}: not loaded ({exc}); failure statistics start afresh")
     checkpoints = (SamplingCheckpoint if v1 else CheckpointCallback)(
         save_freq=max(config.checkpoint_every // config.n_envs, 1),
         save_path=str(run / "checkpoints"),
