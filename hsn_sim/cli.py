@@ -48,6 +48,8 @@ def cmd_data_import(args) -> int:
         )
     for path, error in report.failed:
         console.print(f"[red]skipped[/red] {path}: {error}")
+    for warning in report.warnings:
+        console.print(f"[yellow]warning[/yellow]: {warning}")
     console.print(
         f"{len(report.clips)} motion files, {sum(c.frames for c in report.clips)} frames imported into {cache / report.name} "
         f"in {report.seconds:.1f} s; {len(report.failed)} skipped"
@@ -84,6 +86,7 @@ def _print_dataset(console, ds, Table) -> None:
 def cmd_data_info(args) -> int:
     from rich.table import Table
 
+    from hsn_sim.data.cache import read_import
     from hsn_sim.data.dataset import Dataset, list_imports
 
     cache = Path(args.cache) if args.cache else cache_dir()
@@ -93,8 +96,17 @@ def cmd_data_info(args) -> int:
         console.print(f"No imported data in {cache}. Run 'hsn-sim data import PATH' (or set {DATA_ENV} and run it without PATH).")
         return 1
     console.print(f"Cache: {cache} (imports: {', '.join(names)})")
-    _print_dataset(console, Dataset.load(cache, names), Table)
-    return 0
+    broken = []
+    for name in names:  # every array checked against its index, NaN and inf included
+        try:
+            read_import(cache, name, finite=True)
+        except ValueError as exc:
+            broken.append(name)
+            print(f"hsn-sim: error: import {name!r}: {exc}", file=sys.stderr)
+    good = [n for n in names if n not in broken]
+    if good:
+        _print_dataset(console, Dataset.load(cache, good), Table)
+    return 1 if broken else 0
 
 
 def cmd_data_download(args) -> int:

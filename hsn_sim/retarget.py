@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hsn_sim.io.source import MotionFileError, SourceMotion
+from hsn_sim.io.source import MAX_DISTANCE_M, MotionFileError, SourceMotion
 from hsn_sim.motion import FPS, Motion, sole_points
 from hsn_sim.skeleton import Skeleton, canonical
 
@@ -292,6 +292,23 @@ def ground_offset(positions: np.ndarray, skeleton: Skeleton | None = None) -> fl
     return float(np.percentile(lowest, 10))
 
 
+def _check_distance(source: SourceMotion, positions: np.ndarray, times: np.ndarray, fps: float) -> None:
+    """Refuse a motion that leaves the stage (MAX_DISTANCE_M, in metres after scaling), naming the source frame."""
+    far = ~(np.abs(positions).max(axis=2) <= MAX_DISTANCE_M)
+    if far.any():
+        t, j = (int(v) for v in np.argwhere(far)[0])
+        frame = int(np.argmin(np.abs(np.asarray(times) - (times[0] + t / fps))))
+        frame += source.num_frames - len(times)  # the frames the joint map skips
+        value = float(np.abs(positions[t, j]).max())
+        raise MotionFileError(
+            source.path,
+            f"a joint is {value:.3g} m from the origin, beyond the {MAX_DISTANCE_M:g} m a capture stage spans",
+            line=source.line_of(frame),
+            frame=frame,
+            joint=canonical().names[j],
+        )
+
+
 def retarget(source: SourceMotion, joint_map: JointMap, fps: float = FPS, provenance: dict | None = None) -> Motion:
     """Canonical Motion at ``fps`` from a source motion and its joint map."""
     source.check_finite()
@@ -308,6 +325,7 @@ def retarget(source: SourceMotion, joint_map: JointMap, fps: float = FPS, proven
     positions = fit_skeleton(points, canonical_source=joint_map.canonical_source)
     if not joint_map.canonical_source:
         positions[..., 2] -= ground_offset(positions)
+    _check_distance(source, positions, times, fps)
     prov = {
         "source": source.path,
         "format": source.meta.get("format"),

@@ -9,14 +9,13 @@ of D_R is ever in D_T.
 
 from __future__ import annotations
 
-import json
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from hsn_sim.data.importer import CACHE_VERSION
+from hsn_sim.data.cache import list_imports, read_import
 from hsn_sim.motion import Motion
 
 WINDOW = 120  # M, the paper's short-range clip length
@@ -64,7 +63,7 @@ class Dataset:
     @classmethod
     def load(cls, cache: str | Path, names: list[str] | None = None) -> Dataset:
         cache = Path(cache)
-        available = list_imports(cache)
+        available = list_imports(cache)  # refuses a --cache that is a file
         if not available:
             raise FileNotFoundError(f"{cache}: no imported data; run 'hsn-sim data import PATH' first")
         names = names or available
@@ -73,8 +72,8 @@ class Dataset:
             raise KeyError(f"{cache}: no import named {unknown}; imports found: {', '.join(available)}")
         clips, arrays = [], []
         for k, name in enumerate(names):
-            index = read_index(cache / name)
-            arrays.append(np.load(cache / name / "positions.npy", mmap_mode="r"))
+            index, positions, _ = read_import(cache, name)
+            arrays.append(positions)
             for c in index["clips"]:
                 clips.append(
                     Clip(
@@ -165,7 +164,16 @@ class Dataset:
             start, stop = (int(v) for v in span.split(":"))
         except ValueError:
             raise ValueError(f"window id {text!r} is not CLIP@START:STOP") from None
-        return Window(self.clip_index(clip_id), start, stop)
+        i = self.clip_index(clip_id)
+        c = self.clips[i]
+        last = max(c.frames, WINDOW) if c.loop else c.frames  # a looping clip unrolls to one window, as in windows()
+        if not 0 <= start < stop <= last or stop - start < 2:
+            raise ValueError(
+                f"window id {text!r}: clip {clip_id!r} has {c.frames} frames"
+                + (f" (looping: windows up to frame {last})" if c.loop else "")
+                + f"; give 0 <= START < STOP <= {last} with at least 2 frames"
+            )
+        return Window(i, start, stop)
 
     def summary(self, length: int = WINDOW, stride: int = STRIDE, min_length: int = MIN_WINDOW) -> dict:
         """Counts per group and split: files, frames, minutes, windows, and clips too short for a window."""
@@ -202,23 +210,3 @@ WALKS = ("walk", "walk-turn-left", "walk-turn-right")
 
 def _provenance(c: Clip) -> dict:
     return {"source": c.id, "dataset": c.dataset, "group": c.group, "split": c.split, "content": c.content, "style": c.style}
-
-
-def read_index(folder: Path) -> dict:
-    path = folder / "index.json"
-    try:
-        index = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{path}: unreadable import index ({exc}); re-run 'hsn-sim data import'") from None
-    if index.get("cache_version") != CACHE_VERSION:
-        raise ValueError(
-            f"{path}: cache version {index.get('cache_version')}, this hsn_sim needs {CACHE_VERSION}; re-run 'hsn-sim data import'"
-        )
-    return index
-
-
-def list_imports(cache: str | Path) -> list[str]:
-    cache = Path(cache)
-    if not cache.is_dir():
-        return []
-    return sorted(p.name for p in cache.iterdir() if (p / "index.json").is_file() and (p / "positions.npy").is_file())

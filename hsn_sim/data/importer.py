@@ -6,10 +6,15 @@ read, retargeted onto the canonical skeleton and stored; files that carry meanin
 skeletons, CMU's ``cmu_trials.csv`` with the true frame rate of each trial); everything else is
 listed as ignored. A motion file that fails to parse is reported and skipped.
 
-Cache layout (one folder per import, under :func:`hsn_sim.paths.cache_dir`)::
+Cache layout (one folder per import, under :func:`hsn_sim.paths.cache_dir`; written atomically, see
+:mod:`hsn_sim.data.cache`)::
 
     <name>/positions.npy   (total frames, 21, 3) float32, every clip one after the other
-    <name>/index.json      what was imported: clips (offset, frames, labels, split), ignored, failed
+    <name>/index.json      what was imported: clips (offset, frames, labels, split, positions hash), ignored, failed
+
+An import that found no motion is refused and writes nothing. A clip whose motion another import of
+the cache already holds (the same file imported again, e.g. from a subfolder) is skipped and reported.
+Symbolic links to folders are followed once; broken links, link loops and FIFOs are listed, never opened.
 """
 
 from __future__ import annotations
@@ -33,18 +38,19 @@ from pathlib import Path, PurePosixPath
 import numpy as np
 
 from hsn_sim import __version__
+from hsn_sim.data.cache import CACHE_VERSION, check_cache_folder, check_name, import_lock, list_imports, publish, read_import
 from hsn_sim.io.asfamc import read_amc, read_asf
 from hsn_sim.io.bvh import read_bvh
 from hsn_sim.io.deepmimic import _character_from_json, find_character, read_character, read_deepmimic
 from hsn_sim.io.load import SOURCE_MAPS
-from hsn_sim.io.source import MotionFileError, SourceMotion, sniff_format
+from hsn_sim.io.source import MAX_FPS, MIN_FPS, MotionFileError, SourceMotion, sniff_format
 from hsn_sim.motion import FPS
 from hsn_sim.retarget import detect_joint_map, load_joint_map, retarget
 
-CACHE_VERSION = 1
 HELD_OUT_FRACTION = 0.2
 _GENERIC_FOLDERS = {"data", "motions", "motion", "bvh", "amc", "clips", "mocap"}
 _ARCHIVE_SUFFIXES = (".tar.xz", ".tar.gz", ".tgz", ".tar.bz2", ".tar", ".zip")
+MAX_FILE_BYTES = 128 * 2**20  # a motion file or archive member; the largest public clips are a few MB
 
 
 @dataclass
@@ -82,6 +88,7 @@ class ImportReport:
     clips: list[ClipRecord] = field(default_factory=list)
     ignored: list[tuple[str, str]] = field(default_factory=list)  # (path, why)
     failed: list[tuple[str, str]] = field(default_factory=list)  # (path, error)
+    warnings: list[str] = field(default_factory=list)
     seconds: float = 0.0
 
 
@@ -92,26 +99,70 @@ def strip_archive_suffix(name: str) -> str:
     return name
 
 
-def _iter_archive(path: Path, prefix: str) -> Iterator[Entry]:
-    """Members of a zip or tar archive in stored order. A truncated or corrupt archive raises a
-    MotionFileError after the members read so far were yielded."""
+def _too_big(size: int) -> str:
+    return f"{size / 2**20:.0f} MB: larger than the {MAX_FILE_BYTES // 2**20} MB a motion file may have; not read"
+
+
+def _iter_archive(path: Path, prefix: str, on_error: Callable[[str, str], None]) -> Iterator[Entry]:
+    """Members of a zip or tar archive in stored order; a member beyond MAX_FILE_BYTES is reported, not read
+    (reading stops at the limit, whatever the member's header claims). A truncated or corrupt archive raises
+    a MotionFileError after the members read so far were yielded."""
     try:
         if zipfile.is_zipfile(path):
             with zipfile.ZipFile(path) as zf:
                 for info in zf.infolist():
-                    if not info.is_dir():
-                        yield Entry(f"{prefix}/{info.filename}", zf.read(info))
+                    if info.is_dir():
+                        continue
+                    with zf.open(info) as f:
+                        data = f.read(MAX_FILE_BYTES + 1)
+                    if len(data) > MAX_FILE_BYTES:
+                        on_error(f"{prefix}/{info.filename}", _too_big(info.file_size))
+                    else:
+                        yield Entry(f"{prefix}/{info.filename}", data)
             return
         with tarfile.open(path, "r:*") as tf:
             for member in tf:
-                if member.isfile():
+                if not member.isfile():
+                    continue
+                if member.size > MAX_FILE_BYTES:
+                    on_error(f"{prefix}/{member.name}", _too_big(member.size))
+                else:
                     yield Entry(f"{prefix}/{member.name}", tf.extractfile(member).read())
     except (tarfile.TarError, zipfile.BadZipFile, EOFError, lzma.LZMAError, zlib.error, OSError) as exc:
         raise MotionFileError(path, f"truncated or corrupt archive ({type(exc).__name__}: {exc})") from None
 
 
-def iter_entries(root: Path, on_error: Callable[[str, str], None]) -> Iterator[Entry]:
-    """Files of a folder (recursively, sorted), a single file, or an archive; archives inside folders are opened too."""
+def list_files(root: Path, on_error: Callable[[str, str], None], on_ignore: Callable[[str, str], None]) -> list[Path]:
+    """Regular files under a folder (sorted, recursively). Folder links are followed unless they lead back
+    into a folder already walked; broken links, link loops, FIFOs, sockets and devices are reported."""
+    files, seen = [], set()
+
+    def rel(p: Path) -> str:
+        return f"{root.name}/{p.relative_to(root).as_posix()}"
+
+    def walk(folder: Path) -> None:
+        real = folder.resolve()
+        if real in seen:
+            on_ignore(rel(folder), f"link to {real}, a folder already imported: not followed (a loop)")
+            return
+        seen.add(real)
+        for p in sorted(folder.iterdir()):
+            if p.is_symlink() and not p.exists():
+                on_error(rel(p), "broken symbolic link or link loop: not read")
+            elif p.is_dir():
+                walk(p)
+            elif p.is_file():
+                files.append(p)
+            else:
+                on_ignore(rel(p), "not a regular file (FIFO, socket or device): not read")
+
+    walk(root)
+    return files
+
+
+def iter_entries(root: Path, on_error: Callable[[str, str], None], files: list[Path] | None = None) -> Iterator[Entry]:
+    """Files of a folder (``files``, or :func:`list_files`), a single file, or an archive; archives inside
+    folders are opened too."""
     root = Path(root)
     if not root.exists():
         raise FileNotFoundError(f"{root}: no such file or folder")
@@ -119,15 +170,21 @@ def iter_entries(root: Path, on_error: Callable[[str, str], None]) -> Iterator[E
         files, base = [root], root.parent
         prefix = root.parent.name
     else:
-        files, base = sorted(p for p in root.rglob("*") if p.is_file()), root
+        files, base = files if files is not None else list_files(root, on_error, on_error), root
         prefix = root.name
     for f in files:
         rel = f"{prefix}/{f.relative_to(base).as_posix()}"
+        size = f.stat().st_size
+        if size > MAX_FILE_BYTES and sniff_format(f.open("rb").read(1024)) not in ("zip", "tar"):
+            if root.is_file():
+                raise MotionFileError(f, _too_big(size))
+            on_error(rel, _too_big(size))
+            continue
         with f.open("rb") as fh:
             head = fh.read(1024)
         if sniff_format(head) in ("zip", "tar"):
             try:
-                yield from _iter_archive(f, rel)
+                yield from _iter_archive(f, rel, on_error)
             except MotionFileError as exc:
                 if root.is_file():
                     raise
@@ -159,6 +216,10 @@ class ImportOptions:
     joint_map: str | None = None
     character: str | None = None
     fps_override: float | None = None
+
+    def __post_init__(self):
+        if self.fps_override is not None and not MIN_FPS <= self.fps_override <= MAX_FPS:
+            raise ValueError(f"--fps {self.fps_override:g} is outside {MIN_FPS:g}-{MAX_FPS:g} fps")
 
 
 def _choose_map(source: SourceMotion, options: ImportOptions):
@@ -221,17 +282,18 @@ class Importer:
         self.skeletons: dict[str, bytes] = {}
         self.deferred: list[Entry] = []  # clips that need a character / skeleton / trial list
         self.trials: dict[str, tuple[float, str]] = {}
+        self.unnamed: dict[str, list[str]] = {}  # missing cfg/*_label.txt -> label files whose indices it would name
 
     def fail(self, relpath: str, message: str) -> None:
         self.report_failed.append((relpath, message))
 
     def run(self, root: Path) -> None:
-        if root.is_dir():  # trial lists first, so CMU clips are read at their true rate
-            for csv_path in sorted(root.rglob("*.csv")):
-                data = csv_path.read_bytes()
-                if _is_trials_csv(data):
-                    self.trials.update(read_trials_csv(data))
-        entries = iter_entries(root, self.fail)
+        files = list_files(root, self.fail, lambda path, why: self.ignored.append((path, why))) if root.is_dir() else None
+        for csv_path in [f for f in files or [] if f.suffix == ".csv"]:  # trial lists first: CMU clips at their true rate
+            data = csv_path.read_bytes()
+            if _is_trials_csv(data):
+                self.trials.update(read_trials_csv(data))
+        entries = iter_entries(root, self.fail, files)
         pool = ProcessPoolExecutor(self.workers) if self.workers > 1 else None
         futures = []
         try:
@@ -363,7 +425,10 @@ class Importer:
         for key in ("content", "style"):
             names = self.name_lists.get(str(cfg / f"{key}_label.txt"))
             index = label.get(key)
-            if names is None or not isinstance(index, int) or not 0 <= index < len(names):
+            if names is None:  # one warning for all (see records), not one failure per file
+                self.unnamed.setdefault(f"{cfg}/{key}_label.txt", []).append(label_path)
+                out.append(None)
+            elif not isinstance(index, int) or not 0 <= index < len(names):
                 out.append(None)
                 self.fail(label_path, f"{key} label {index!r} has no name in {cfg}/{key}_label.txt")
             else:
@@ -408,6 +473,33 @@ class Importer:
             self.ignored.append((path, "ASF skeleton (used)"))
         return records
 
+    def warnings(self) -> list[str]:
+        return [
+            f"{len(files)} label files (e.g. {files[0]}) give label indices but {names} is missing: "
+            "their clips have no labels; import the dataset's cfg folder with them"
+            for names, files in sorted(self.unnamed.items())
+        ]
+
+
+def _positions_hash(positions: np.ndarray) -> str:
+    return hashlib.sha1(np.ascontiguousarray(positions, dtype=np.float32).tobytes()).hexdigest()
+
+
+def _known_motions(cache: Path, skip: str) -> dict[str, str]:
+    """Positions hash -> ``import/clip`` of every clip of the cache's other imports."""
+    known = {}
+    for name in list_imports(cache):
+        if name == skip:
+            continue
+        try:
+            index, positions, _ = read_import(cache, name)
+        except ValueError:
+            continue  # a broken import is reported by 'data info', it holds nothing to compare with
+        for c in index["clips"]:
+            digest = c.get("positions_sha1") or _positions_hash(positions[c["offset"] : c["offset"] + c["frames"]])
+            known.setdefault(digest, f"{name}/{c['id']}")
+    return known
+
 
 def import_motions(
     root: str | Path,
@@ -417,8 +509,10 @@ def import_motions(
     workers: int | None = None,
     progress=None,
 ) -> ImportReport:
-    """Import a folder, file or archive into ``cache/<name>`` and return what happened."""
+    """Import a folder, file or archive into ``cache/<name>`` and return what happened. Nothing is written
+    unless at least one motion was imported; the previous import of that name stays readable throughout."""
     root = Path(root)
+    cache = check_cache_folder(cache)
     options = options or ImportOptions()
     if options.source not in SOURCE_MAPS:
         raise ValueError(f"unknown source {options.source!r}; choose one of {', '.join(SOURCE_MAPS)}")
@@ -426,33 +520,46 @@ def import_motions(
         kind = sniff_format(root.open("rb").read(1024))
         if kind is None and not root.name.endswith(".csv"):
             raise MotionFileError(root, "neither a motion file (BVH, ASF/AMC, DeepMimic) nor an archive (.zip, .tar.*)")
-    name = name or strip_archive_suffix(root.resolve().name)
-    start = time.perf_counter()
-    workers = workers if workers is not None else min(2, os.cpu_count() or 1)
-    imp = Importer(options, workers=workers, progress=progress)
-    imp.run(root)
-    report = ImportReport(name=name, root=str(root.resolve()))
-    report.clips = imp.records()
-    report.ignored = imp.ignored
-    report.failed = imp.report_failed
-    out = Path(cache) / name
-    out.mkdir(parents=True, exist_ok=True)
-    positions = (
-        np.concatenate([imp.positions[c.path] for c in report.clips]) if report.clips else np.zeros((0, 21, 3), np.float32)
-    )
-    np.save(out / "positions.npy", positions)
-    report.seconds = time.perf_counter() - start
-    index = {
-        "cache_version": CACHE_VERSION,
-        "hsn_sim_version": __version__,
-        "name": name,
-        "root": report.root,
-        "fps": FPS,
-        "options": asdict(options),
-        "seconds": report.seconds,
-        "clips": [asdict(c) for c in report.clips],
-        "ignored": report.ignored,
-        "failed": report.failed,
-    }
-    (out / "index.json").write_text(json.dumps(index, indent=1))
+    elif not root.exists():
+        raise FileNotFoundError(f"{root}: no such file or folder")
+    name = check_name(name if name is not None else strip_archive_suffix(root.resolve().name))
+    with import_lock(cache):
+        start = time.perf_counter()
+        workers = workers if workers is not None else min(2, os.cpu_count() or 1)
+        imp = Importer(options, workers=workers, progress=progress)
+        imp.run(root)
+        known = _known_motions(cache, skip=name)
+        for relpath in sorted(imp.positions):
+            digest = _positions_hash(imp.positions[relpath])
+            if digest in known:
+                imp.fail(relpath, f"the same motion as {known[digest]}, already in the cache: not imported twice")
+                del imp.positions[relpath], imp.fields[relpath]
+            else:
+                imp.fields[relpath]["positions_sha1"] = digest
+        report = ImportReport(name=name, root=str(root.resolve()))
+        report.clips = imp.records()
+        report.ignored, report.failed, report.warnings = imp.ignored, imp.report_failed, imp.warnings()
+        if not report.clips:
+            kept = f"; the import {name!r} already in the cache is kept" if name in list_imports(cache) else ""
+            why = f"; first: {report.failed[0][0]}: {report.failed[0][1]}" if report.failed else ""
+            raise ValueError(
+                f"{root}: no motion imported ({len(report.failed)} files failed, {len(report.ignored)} others){why}; "
+                f"nothing written{kept}"
+            )
+        positions = np.concatenate([imp.positions[c.path] for c in report.clips])
+        report.seconds = time.perf_counter() - start
+        index = {
+            "cache_version": CACHE_VERSION,
+            "hsn_sim_version": __version__,
+            "name": name,
+            "root": report.root,
+            "fps": FPS,
+            "options": asdict(options),
+            "seconds": report.seconds,
+            "clips": [{**asdict(c), "positions_sha1": imp.fields[c.path]["positions_sha1"]} for c in report.clips],
+            "ignored": report.ignored,
+            "failed": report.failed,
+            "warnings": report.warnings,
+        }
+        publish(cache, name, positions, index)
     return report

@@ -39,6 +39,17 @@ def full_windows(ds: Dataset, split: str, group_prefix: str = "", stride: int = 
     ]
 
 
+def _check_styles(ds: Dataset, windows: list[Window], group: str) -> None:
+    """Refuse data whose windows cannot make pairs of two styles (the pair draws would never end)."""
+    styles = {ds.clips[w.clip].style for w in windows} - {None}
+    if len(styles) < 2:
+        raise ValueError(
+            f"the held-out {WINDOW}-frame windows of group {group!r} carry {len(styles)} style label(s) "
+            f"({', '.join(sorted(styles)) or 'none'}); style evaluation needs two or more. Import the "
+            "Bandai-Namco data with its cfg/*_label.txt name lists so that its clips carry styles"
+        )
+
+
 def root_relative(positions: np.ndarray) -> np.ndarray:
     return positions - positions[:, :1]
 
@@ -163,6 +174,7 @@ def evaluate_style(
     """Every number of the module docstring, as a JSON-ready dict."""
     torch.set_num_threads(1)
     rng = np.random.default_rng(seed)
+    _check_styles(ds, full_windows(ds, "held_out", labelled_group), labelled_group)
     held_out = full_windows(ds, "held_out")
     report: dict = {"held_out_windows": len(held_out)}
     report["reconstruction_mpjpe_mm"] = 1000 * reconstruction_error(model, ds, held_out)
@@ -184,7 +196,7 @@ def evaluate_style(
 
     # style transfer between held-out windows of different styles
     chosen = []
-    while len(chosen) < pairs:
+    while len(chosen) < pairs:  # ends: _check_styles found two styles among these windows
         a, b = rng.integers(0, len(test_w), 2)
         if ds.clips[test_w[a].clip].style != ds.clips[test_w[b].clip].style:
             chosen.append((int(a), int(b)))
@@ -229,7 +241,8 @@ def style_feature_plot(models: dict[str, StyleModel], ds: Dataset, out: str, see
 
     rng = np.random.default_rng(seed)
     test_w = full_windows(ds, "held_out", "bandai-namco-2")
-    while True:
+    _check_styles(ds, test_w, "bandai-namco-2")
+    while True:  # ends: two styles are there
         a, b = rng.integers(0, len(test_w), 2)
         if ds.clips[test_w[a].clip].style != ds.clips[test_w[b].clip].style:
             break

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from hsn_sim.io.source import MotionFileError, SourceMotion, read_text
+from hsn_sim.io.source import MAX_SOURCE_VALUE, MotionFileError, SourceMotion, read_text
 
 CMU_FPS = 120.0
 
@@ -160,6 +160,9 @@ def read_amc(path: str | Path, skeleton: Skeleton, fps: float = CMU_FPS, data: b
             raise MotionFileError(
                 path, f"non-numeric value in {line!r}", line=lineno, frame=len(frames) - 1, joint=name
             ) from None
+        big = [v for v in frames[-1][name] if not abs(v) <= MAX_SOURCE_VALUE / 100]  # NaN too
+        if big:
+            raise MotionFileError(path, f"implausible value {big[0]:g}", line=lineno, frame=len(frames) - 1, joint=name)
         expected = len(skeleton.root_order) if name == "root" else len(skeleton.bones[name].dof)
         if len(frames[-1][name]) != expected:
             raise MotionFileError(path, f"{len(frames[-1][name])} values, expected {expected}", line=lineno, joint=name)
@@ -215,7 +218,7 @@ def read_amc(path: str | Path, skeleton: Skeleton, fps: float = CMU_FPS, data: b
         parents[j] = index[b]
         pos[:, j] = end[b]
         rot[:, j] = rot[:, index[b]]
-    return SourceMotion(
+    src = SourceMotion(
         path=path,
         names=names,
         parents=parents,
@@ -223,5 +226,7 @@ def read_amc(path: str | Path, skeleton: Skeleton, fps: float = CMU_FPS, data: b
         rotations=rot,
         fps=float(fps),
         up_axis="y",
-        meta={"format": "amc", "skeleton": skeleton.path},
+        meta={"format": "amc", "skeleton": skeleton.path, "frame_lines": frame_lines},
     )
+    src.check_plausible()
+    return src

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from hsn_sim.io.source import MotionFileError, SourceMotion, forward_kinematics, read_text
+from hsn_sim.io.source import MotionFileError, SourceMotion, check_angles, forward_kinematics, read_text
 
 _CHANNELS = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 
@@ -92,6 +92,8 @@ def _parse_hierarchy(lines: list[str], path: str) -> tuple[list[_Joint], int]:
             names = tokens[2:]
             if len(names) != count:
                 raise MotionFileError(path, f"CHANNELS says {count} but lists {len(names)}", line=lineno, joint=joint.name)
+            if len(set(names)) != len(names):
+                raise MotionFileError(path, f"repeated channel in {' '.join(names)}", line=lineno, joint=joint.name)
             for name in names:
                 if name not in _CHANNELS:
                     raise MotionFileError(
@@ -199,10 +201,11 @@ def read_bvh(path: str | Path, fps: float | None = None, data: bytes | None = No
         if rotation:
             order = "".join(name[0] for name in rotation)  # intrinsic axes, e.g. "ZXY"
             angles = values[:, [cols[name] for name in rotation]]
+            check_angles(path, angles, lambda c, j=joint: j.name, first_line=motion_line + 4)
             local_rot[:, k] = Rotation.from_euler(order, angles, degrees=True).as_matrix()
     parents = np.array([j.parent for j in joints])
     positions, rotations = forward_kinematics(parents, translations, local_rot)
-    return SourceMotion(
+    src = SourceMotion(
         path=path,
         names=[j.name for j in joints],
         parents=parents,
@@ -210,8 +213,16 @@ def read_bvh(path: str | Path, fps: float | None = None, data: bytes | None = No
         rotations=rotations,
         fps=float(fps) if fps is not None else snap_fps(1.0 / frame_time),
         up_axis="y",
-        meta={"format": "bvh", "file_fps": 1.0 / frame_time, "end_sites": [j.name for j in joints if j.end_site]},
+        meta={
+            "format": "bvh",
+            "file_fps": 1.0 / frame_time,
+            "end_sites": [j.name for j in joints if j.end_site],
+            "first_frame_line": motion_line + 4,
+            "fps_line": motion_line + 3 if fps is None else None,
+        },
     )
+    src.check_plausible()
+    return src
 
 
 def write_bvh(

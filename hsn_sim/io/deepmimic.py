@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from hsn_sim.io.source import MotionFileError, SourceMotion, forward_kinematics, read_text
+from hsn_sim.io.source import MotionFileError, SourceMotion, check_angles, forward_kinematics, read_text
 
 URDF_SCALE = 0.25
 _DOFS = {"none": 0, "spherical": 4, "revolute": 1, "fixed": 0}
@@ -152,18 +152,20 @@ def read_deepmimic(path: str | Path, character: Character | str | Path | None = 
     local_rot = np.broadcast_to(np.eye(3), (T, J, 3, 3)).copy()
     col = 1
     for j, kind in enumerate(character.types):
+        name = character.names[j]
         if character.parents[j] < 0:
             translations[:, j] = values[:, col : col + 3]
-            local_rot[:, j] = _quat(values[:, col + 3 : col + 7])
+            local_rot[:, j] = _quat(values[:, col + 3 : col + 7], path, name)
             col += 7
         elif kind == "spherical":
-            local_rot[:, j] = _quat(values[:, col : col + 4])
+            local_rot[:, j] = _quat(values[:, col : col + 4], path, name)
             col += 4
         elif kind == "revolute":
+            check_angles(path, np.degrees(values[:, col, None]), lambda c, name=name: name)
             local_rot[:, j] = Rotation.from_rotvec(values[:, col, None] * character.axes[j]).as_matrix()
             col += 1
     positions, rotations = forward_kinematics(character.parents, translations, local_rot)
-    return SourceMotion(
+    src = SourceMotion(
         path=path,
         names=list(character.names),
         parents=character.parents,
@@ -174,11 +176,17 @@ def read_deepmimic(path: str | Path, character: Character | str | Path | None = 
         loop=str(clip.get("Loop", "none")).lower() == "wrap",
         meta={"format": "deepmimic", "character": character.path, "times": times.tolist()},
     )
+    src.check_plausible()
+    return src
 
 
-def _quat(wxyz: np.ndarray) -> np.ndarray:
+def _quat(wxyz: np.ndarray, path: str, joint: str) -> np.ndarray:
     q = wxyz[:, [1, 2, 3, 0]]
     norm = np.linalg.norm(q, axis=1, keepdims=True)
-    if np.any(norm < 1e-9):
-        raise ValueError("zero quaternion")
+    bad = ~((norm > 1e-9) & (norm < 1e9))  # overflowed norms too
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise MotionFileError(
+            path, f"quaternion {wxyz[k].tolist()} has no rotation (zero or overflowing norm)", frame=k, joint=joint
+        )
     return Rotation.from_quat(q / norm).as_matrix()

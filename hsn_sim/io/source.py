@@ -2,10 +2,18 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+
+# What a capture can plausibly hold; beyond these a file is refused rather than carried into the cache.
+MIN_FPS, MAX_FPS = 1.0, 1000.0
+MAX_CLIP_SECONDS = 1800.0  # 30 min: the longest public takes last a few minutes
+MAX_DISTANCE_M = 500.0  # from the origin: a capture stage spans tens of metres
+MAX_SOURCE_VALUE = 1e7  # any coordinate or angle in the file's own units (1e7 mm = 10 km)
 
 
 class MotionFileError(ValueError):
@@ -52,11 +60,57 @@ class SourceMotion:
         except ValueError:
             raise KeyError(f"{self.path}: no joint {name!r}; joints found: {', '.join(self.names)}") from None
 
+    def line_of(self, frame: int) -> int | None:
+        """The file line holding source frame ``frame``, for readers that record where the frames start."""
+        if "frame_lines" in self.meta:  # AMC: a frame spans several lines; this is its number's
+            return self.meta["frame_lines"][frame]
+        first = self.meta.get("first_frame_line")
+        return first + frame if first is not None else None
+
+    def error(self, message: str, frame: int | None = None, joint: int | None = None) -> MotionFileError:
+        line = self.line_of(frame) if frame is not None else None
+        return MotionFileError(self.path, message, line=line, frame=frame, joint=self.names[joint] if joint is not None else None)
+
     def check_finite(self) -> None:
         bad = ~np.isfinite(self.positions).all(axis=2)
         if bad.any():
             t, j = np.argwhere(bad)[0]
-            raise MotionFileError(self.path, "non-finite joint position", frame=int(t), joint=self.names[j])
+            raise self.error("non-finite joint position", int(t), int(j))
+
+    def check_plausible(self) -> None:
+        """Refuse what no capture holds: a frame rate outside MIN_FPS..MAX_FPS, a clip longer than
+        MAX_CLIP_SECONDS, coordinates that are not finite or beyond MAX_SOURCE_VALUE (every reader calls this)."""
+        if not MIN_FPS <= self.fps <= MAX_FPS:  # NaN fails too
+            raise MotionFileError(
+                self.path, f"frame rate {self.fps:g} fps is outside {MIN_FPS:g}-{MAX_FPS:g} fps", line=self.meta.get("fps_line")
+            )
+        times = self.meta.get("times")
+        seconds = times[-1] if times else self.num_frames / self.fps
+        if seconds > MAX_CLIP_SECONDS:
+            raise MotionFileError(
+                self.path,
+                f"{seconds:.0f} s long ({self.num_frames} frames at {self.fps:g} fps); the limit is {MAX_CLIP_SECONDS:g} s",
+            )
+        self.check_finite()
+        big = np.abs(self.positions).max(axis=2) > MAX_SOURCE_VALUE
+        if big.any():
+            t, j = (int(v) for v in np.argwhere(big)[0])
+            value = float(np.abs(self.positions[t, j]).max())
+            raise self.error(f"joint position {value:.3g} (file units) is implausibly far from the origin", t, j)
+
+
+def check_angles(path: str, degrees: np.ndarray, joint_of: Callable[[int], str], first_line: int | None = None) -> None:
+    """Refuse rotation channels (T, C) in degrees beyond MAX_SOURCE_VALUE / 100 (1e5 degrees, about 280 turns)."""
+    big = ~(np.abs(degrees) <= MAX_SOURCE_VALUE / 100)
+    if big.any():
+        t, c = (int(v) for v in np.argwhere(big)[0])
+        raise MotionFileError(
+            path,
+            f"rotation of {degrees[t, c]:.3g} degrees is implausible",
+            line=first_line + t if first_line is not None else None,
+            frame=t,
+            joint=joint_of(c),
+        )
 
 
 def forward_kinematics(parents: np.ndarray, translations: np.ndarray, local_rot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
