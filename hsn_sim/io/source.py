@@ -8,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 
-
 # What a capture can plausibly hold; beyond these a file is refused rather than carried into the cache.
 MIN_FPS, MAX_FPS = 1.0, 1000.0
 MAX_CLIP_SECONDS = 1800.0  # 30 min: the longest public takes last a few minutes
