@@ -452,7 +452,7 @@ def cmd_demo(args) -> int:
 
     import torch
 
-    from hsn_sim.controller import Controller, ControllerConfig, ZeroPolicy
+    from hsn_sim.controller import Controller, ControllerConfig, RandomGoals, ZeroPolicy
     from hsn_sim.generator.style import default_style_model
     from hsn_sim.paths import policies_dir
     from hsn_sim.rl.policy import TrackerPolicy
@@ -469,10 +469,11 @@ def cmd_demo(args) -> int:
     controller = Controller(
         generator,
         policy,
-        goals=args.goal or DEFAULT_GOALS,
+        goals=args.goal or ([] if args.random_goals else DEFAULT_GOALS),
         style=style,
         seed=args.seed,
         duration=args.duration,
+        goal_feed=RandomGoals(args.seed) if args.random_goals else None,
         config=ControllerConfig(reset_on_fall=args.reset_on_fall, **({"rewind_seconds": 0.0} if args.no_rewind else {})),
     )
     if args.headless:
@@ -683,6 +684,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("demo", help="the real-time controller: a simulated humanoid walking to goals")
     p.add_argument("--goal", type=_goal, action="append", help="X,Y ground goal in metres; repeat (default: a built-in scenario)")
     p.add_argument("--style", help="motion file, window id, style label or 'random' (default: none)")
+    p.add_argument(
+        "--random-goals", action="store_true", help="goals keep coming (2-6 m apart, within 15 m of the start) for --duration"
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--duration", type=float, default=30.0, help="seconds of simulated time")
     p.add_argument("--video", help="render to this mp4 (default without a display: demo.mp4)")

@@ -30,14 +30,23 @@ the loop, :mod:`hsn_sim.envs.control`) the controller does not rewind: there the
 the policy learns from.
 
 A goal farther than ``MAX_GOAL_DISTANCE`` from the previous one, or a goal list whose path cannot
-be walked within the duration at ``REACH_SPEED``, is refused up front.
+be walked within the duration at ``REACH_SPEED``, is refused up front (:func:`check_goal_list`, the one
+rule for every command). With a ``goal_feed`` (:class:`RandomGoals`, ``hsn-sim demo --random-goals``)
+goals keep coming: two are always pending.
+
+Memory stays flat however long a run lasts: the reference buffer drops what lies more than a second
+behind the oldest step the rewinder may return to (in chunks of ``TRIM_FRAMES``). What a run keeps by
+design is its log, one row per step in arrays (:class:`Rows`): the simulated qpos (35 float64), the
+reference frame and the body error, 296 bytes a step, 0.53 MB a simulated minute; a video is written
+as the run goes (:func:`hsn_sim.viz.demo.record_video`).
 """
 
 from __future__ import annotations
 
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -53,6 +62,59 @@ MAX_GOAL_DISTANCE = 50.0  # m
 PLAN_REACH = 6.0  # m: a farther goal is planned towards in legs of this length (bounds a plan's latency)
 REACH_SPEED = 1.5  # m/s: a brisk walk, the pace a goal list must be reachable at within the duration
 SAME_FALL_SECONDS = 1.0  # a fall this soon after the last one (or before it) is a retry of that one
+GOALS_WATCHED = 8  # pending goals whose distance a step measures (the next one is the only one it can reach)
+TRIM_FRAMES = 900  # the reference buffer drops frames behind the rewind history 30 s at a time (one copy per 30 s)
+
+
+class Rows:
+    """A log column: equal rows appended one at a time, stored in chunks of fixed size, so that a long
+    run costs its data and no per-row Python object. Reads like a sequence or an array."""
+
+    CHUNK = 1800  # one simulated minute at 30 Hz
+
+    def __init__(self, dtype=np.float64):
+        self.dtype = dtype
+        self._chunks: list[np.ndarray] = []
+        self._n = 0
+
+    def append(self, row) -> None:
+        row = np.asarray(row, dtype=self.dtype)
+        k, i = divmod(self._n, self.CHUNK)
+        if k == len(self._chunks):
+            self._chunks.append(np.empty((self.CHUNK, *row.shape), self.dtype))
+        self._chunks[k][i] = row
+        self._n += 1
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __getitem__(self, key):
+        if isinstance(key, (int, np.integer)):
+            if not -self._n <= key < self._n:
+                raise IndexError(f"row {key} of {self._n}")
+            k, i = divmod(int(key) % self._n, self.CHUNK)
+            return self._chunks[k][i].copy()
+        return self.array()[key]
+
+    def __delitem__(self, key) -> None:
+        """Only ``del rows[n:]`` (a rewind drops the newest rows)."""
+        if not (isinstance(key, slice) and key.stop is None and key.step is None):
+            raise TypeError("only the newest rows can be deleted: del rows[n:]")
+        n = key.start or 0
+        self._n = max(0, min(n + self._n if n < 0 else n, self._n))
+        del self._chunks[-(-self._n // self.CHUNK) :]  # the chunks past the last row kept
+
+    def __iter__(self):
+        return (self[k] for k in range(self._n))
+
+    def array(self) -> np.ndarray:
+        if not self._n:
+            return np.empty((0,), self.dtype)
+        return np.concatenate(self._chunks)[: self._n]
+
+    def __array__(self, dtype=None, copy=None):
+        out = self.array()
+        return out.astype(dtype) if dtype is not None else out
 
 
 @dataclass
@@ -77,9 +139,9 @@ class ControllerConfig:
 
 @dataclass
 class ControllerLog:
-    qpos: list = field(default_factory=list)
-    reference_frame: list = field(default_factory=list)
-    body_error: list = field(default_factory=list)
+    qpos: Rows = field(default_factory=Rows)
+    reference_frame: Rows = field(default_factory=lambda: Rows(np.int64))  # counted from the run's first frame
+    body_error: Rows = field(default_factory=Rows)
     plan_seconds: list = field(default_factory=list)
     falls: int = 0  # falls kept
     rewinds: int = 0  # falls undone by rewinding
@@ -126,6 +188,22 @@ def check_goal_list(start_xy: np.ndarray, goals: np.ndarray, duration: float | N
     return goals
 
 
+class RandomGoals:
+    """Goals that keep coming: each 2-6 m from the previous one, turning by at most 90 degrees, and turned
+    back towards the origin once farther than ``radius`` from it, so that a run of any length stays on stage."""
+
+    def __init__(self, seed: int, radius: float = 15.0):
+        self.rng = np.random.default_rng([seed, 1])
+        self.radius = radius
+
+    def __call__(self, previous: np.ndarray, heading: float) -> np.ndarray:
+        if np.linalg.norm(previous) > self.radius:
+            heading = float(np.arctan2(-previous[1], -previous[0])) + self.rng.uniform(-np.pi / 4, np.pi / 4)
+        else:
+            heading += self.rng.uniform(-np.pi / 2, np.pi / 2)
+        return previous + self.rng.uniform(2.0, 6.0) * np.array([np.cos(heading), np.sin(heading)])
+
+
 class ZeroPolicy:
     """Zero actions: the PD servos follow the reference as it is (a baseline and for tests)."""
 
@@ -170,8 +248,12 @@ class Controller:
         config: ControllerConfig | None = None,
         future_frames: int | None = None,
         far_frames: tuple[int, ...] = (),
+        goal_feed: Callable[[np.ndarray, float], np.ndarray] | None = None,
     ):
         self.generator = generator
+        self.goal_feed = goal_feed  # (previous goal, heading) -> next goal; keeps two goals pending
+        if duration is not None and not (np.isfinite(duration) and duration > 0):
+            raise ValueError(f"duration {duration} s: give a positive number of seconds")
         self.policy = policy
         self.future_frames = policy.future_frames if policy is not None else (future_frames or 2)
         far_frames = tuple(policy.far_frames) if policy is not None else tuple(far_frames)
@@ -194,6 +276,12 @@ class Controller:
             if len(first) and np.all(np.isfinite(first)) and np.linalg.norm(first) > 1e-6:
                 start = start.transformed(float(np.arctan2(first[0, 1], first[0, 0])))  # facing the first goal
         self.positions = start.positions[-2:].copy()  # the kinematic reference (world joint positions)
+        self.trimmed = 0  # frames dropped from the front of the buffer (positions, clip, env frame count from there)
+        if goal_feed is not None and not len(np.asarray(goals).reshape(-1, 2)):
+            fx, fy = facing_directions(self.positions[-1:])[0]
+            heading = float(np.arctan2(fy, fx))
+            goals = [goal_feed(self.positions[-1, 0, :2], heading)]
+            goals.append(goal_feed(goals[0], heading))
         self.goals = check_goal_list(self.positions[-1, 0, :2], np.asarray(goals, dtype=float).reshape(-1, 2), duration)
         self.duration = duration
         self.planned_goals = 0  # goals the reference buffer already leads to
@@ -228,6 +316,26 @@ class Controller:
         self.positions = np.concatenate([self.positions, new_positions])
         self.clip = clip
         self.env.library.clips[0] = clip
+
+    def _trim(self) -> None:
+        """Drop the frames more than a second behind the oldest step the rewinder may return to (what a live
+        display still shows lies within that second), once there are TRIM_FRAMES of them."""
+        oldest = min([s.env.frame for s in self.history] + [self.frame])
+        cut = oldest - (self.history.maxlen or 0) - CONTROL_HZ
+        if cut < TRIM_FRAMES:
+            return
+        self.positions = self.positions[cut:].copy()  # copies: a view would keep the whole old array alive
+        c = self.clip
+        self.clip = Clip(name=c.name, **{f: getattr(c, f)[cut:].copy() for f in CLIP_FIELDS}, fps=c.fps)
+        self.env.library.clips[0] = self.clip
+        self.env.frame -= cut
+        self.frame -= cut
+        self.trimmed += cut
+        for s in self.history:
+            s.env = replace(s.env, frame=s.env.frame - cut)
+            s.buffer_frames -= cut
+            if s.shift is not None:
+                s.shift = (s.shift[0] - cut, *s.shift[1:])
 
     def _truncate(self, keep_until: int) -> None:
         keep_until = max(keep_until, 2)
@@ -278,6 +386,20 @@ class Controller:
         self.planned_goals = sum(t is not None for t in self.reached)  # reached in order
         self._truncate(self.frame + self.horizon + self.config.keep_after_replan)
         self._ensure_buffer()
+
+    def _feed_goals(self) -> None:
+        """Keep two goals beyond the reference's plans (a missed goal must not stop the reference); a goal
+        beyond those already planned is simply appended."""
+        while len(self.goals) - self.planned_goals < 2:
+            prev = self.goals[-2] if len(self.goals) > 1 else self.positions[-1, 0, :2]
+            last = self.goals[-1]
+            goal = self.goal_feed(last, float(np.arctan2(*(last - prev)[::-1])))
+            if self.planned_goals < len(self.goals):
+                self.goals = check_goal_list(last, np.vstack([self.goals, goal]), None)
+                self.reached.append(None)
+                self.closest.append(np.inf)
+            else:
+                self.add_goal(goal)
 
     def add_goal(self, xy) -> None:
         pending = [g for g, t in zip(self.goals, self.reached, strict=True) if t is None]
@@ -332,7 +454,9 @@ class Controller:
                 self._shift_from(first, -sx, -sy)
         self.env.restore_state(snap.env)
         self.frame, self.obs = snap.env.frame, snap.obs
-        self.reached, self.closest, self.planned_goals = list(snap.reached), list(snap.closest), snap.planned_goals
+        more = len(self.goals) - len(snap.reached)  # goals fed since stay
+        self.reached, self.closest = list(snap.reached) + [None] * more, list(snap.closest) + [np.inf] * more
+        self.planned_goals = snap.planned_goals
         self.rng.bit_generator.state = snap.rng
         n_qpos, n_error, n_physics = snap.logged
         del self.log.qpos[n_qpos:], self.log.reference_frame[n_qpos:]
@@ -363,8 +487,17 @@ class Controller:
 
     # --- what was shown at a step of the log ---
     def reference_at(self, step: int) -> np.ndarray:
-        """(bodies, 3) reference body positions the character tracked at log step ``step``."""
-        return self.clip.body_pos[min(self.log.reference_frame[step], len(self.clip) - 1)]
+        """(bodies, 3) reference body positions the character tracked at log step ``step`` (a step more than a
+        second older than the rewind history: its frames were dropped, see :meth:`_trim`)."""
+        frame = int(self.log.reference_frame[step]) - self.trimmed
+        if frame < 0:
+            raise ValueError(f"the reference of step {step} was dropped from the buffer (it keeps what a display still shows)")
+        return self.clip.body_pos[min(frame, len(self.clip) - 1)]
+
+    @property
+    def settled_steps(self) -> int:
+        """Steps of the log no rewind can take back any more."""
+        return len(self.log.qpos) - len(self.history)
 
     def pending_goals_at(self, step: int) -> list[np.ndarray]:
         """The goals not reached yet after log step ``step``."""
@@ -390,6 +523,8 @@ class Controller:
     def step(self, action: np.ndarray | None = None) -> dict:
         """One 30 Hz step, with the policy's action or the given one; returns whether the character fell
         (a fall undone is reported as ``rewound`` instead), the tracking reward and the environment's info."""
+        if self.goal_feed is not None:
+            self._feed_goals()
         if self.rewinding:
             self.history.append(self._snapshot())
         self._ensure_buffer()
@@ -408,14 +543,16 @@ class Controller:
         if self.rewinding:
             self.history[-1].shift = shift
         self.log.qpos.append(qpos)
-        self.log.reference_frame.append(self.frame)
+        self.log.reference_frame.append(self.frame + self.trimmed)
         if "physics_error" in info:
             self.log.physics_errors.append(info["physics_error"])
         else:
             self.log.body_error.append(info["body_error"])
         fell = info.get("fell", False) or "physics_error" in info
         t = len(self.log.qpos) / CONTROL_HZ
-        for k, goal in enumerate(self.goals):
+        first = self.reached.index(None) if None in self.reached else len(self.goals)  # goals are reached in order
+        for k in range(first, min(first + GOALS_WATCHED, len(self.goals))):  # a step's cost stays flat
+            goal = self.goals[k]
             if self.reached[k] is None:
                 dist = float(np.linalg.norm(qpos[:2] - goal))
                 self.closest[k] = min(self.closest[k], dist)
@@ -426,6 +563,7 @@ class Controller:
             self.log.falls += 1
             if self.config.reset_on_fall:
                 self.reset_onto_reference()
+        self._trim()
         return {
             "fell": fell and not rewound,
             "rewound": rewound,
@@ -435,22 +573,34 @@ class Controller:
             "info": info,
         }
 
-    def run(self, duration: float | None = None, stop_when_done: bool = True, stop_on_fall: bool = True) -> dict:
+    def run(
+        self,
+        duration: float | None = None,
+        stop_when_done: bool = True,
+        stop_on_fall: bool = True,
+        on_step: Callable[[Controller], None] | None = None,
+    ) -> dict:
         """Step until the log holds the duration (or every goal is reached, or a fall is kept without reset);
-        returns the summary."""
+        returns the summary. ``on_step`` runs after each step (a video writer); its time is not the controller's."""
         duration = duration or self.duration or 60.0
-        began = time.perf_counter()
+        if not (np.isfinite(duration) and duration > 0):
+            raise ValueError(f"duration {duration} s: give a positive number of seconds")
+        began, outside = time.perf_counter(), 0.0
         while len(self.log.qpos) < int(round(duration * CONTROL_HZ)):  # rewinds take steps back
             result = self.step()
+            if on_step is not None:
+                tick = time.perf_counter()
+                on_step(self)
+                outside += time.perf_counter() - tick
             if (stop_when_done and self.done) or (result["fell"] and stop_on_fall and not self.config.reset_on_fall):
                 break
-        return self.summary(time.perf_counter() - began)
+        return self.summary(time.perf_counter() - began - outside)
 
     def simulated(self) -> ReferenceTrajectory:
         """The simulated motion as a trajectory (for metrics and video)."""
         from hsn_sim.sim.reference import ReferenceTrajectory
 
-        qpos = np.array(self.log.qpos)
+        qpos = self.log.qpos.array()
         n = len(qpos)
         return ReferenceTrajectory.from_qpos(
             qpos, CONTROL_HZ, np.zeros((n, 4), bool), np.zeros((n, 21)), {"source": "controller"}
@@ -473,7 +623,7 @@ class Controller:
             "simulated_seconds": sim_seconds,
             "wall_seconds": wall_seconds,
             "real_time_factor": sim_seconds / wall_seconds if wall_seconds > 0 else None,
-            "mean_body_error_m": float(np.mean(self.log.body_error)) if self.log.body_error else None,
+            "mean_body_error_m": float(np.mean(self.log.body_error.array())) if len(self.log.body_error) else None,
             "planning_ms": {
                 "count": len(self.log.plan_seconds),
                 "mean": 1000 * float(np.mean(self.log.plan_seconds)) if self.log.plan_seconds else None,

@@ -24,17 +24,25 @@ def _markers(controller, step: int) -> list[np.ndarray]:
 def record_video(
     controller, path: str | Path, duration: float, settings: VideoSettings | None = None, ghost: bool = True
 ) -> dict:
-    """Run the controller until every goal is reached or for ``duration`` seconds, then render every control
-    step of the motion it kept (falls it rewound are not in it); returns the summary."""
+    """Run the controller until every goal is reached or for ``duration`` seconds, rendering every control
+    step of the motion it kept (falls it rewound are not in it) as soon as no rewind can take it back, so
+    that a video of any length holds no more than the rewind history in memory; returns the summary."""
     import imageio.v2 as imageio
 
-    summary = controller.run(duration)
     renderer = OffscreenRenderer(settings or VideoSettings())
+    written = 0
     try:
         with imageio.get_writer(path, fps=CONTROL_HZ, codec="libx264", quality=7, macro_block_size=16) as writer:
-            for step, qpos in enumerate(controller.log.qpos):
-                reference = controller.reference_at(step) if ghost else None
-                writer.append_data(renderer.frame(qpos, reference, markers=_markers(controller, step)))
+
+            def flush(c, upto: int | None = None) -> None:
+                nonlocal written
+                for step in range(written, c.settled_steps if upto is None else upto):
+                    reference = c.reference_at(step) if ghost else None
+                    writer.append_data(renderer.frame(c.log.qpos[step], reference, markers=_markers(c, step)))
+                    written += 1
+
+            summary = controller.run(duration, on_step=flush)
+            flush(controller, len(controller.log.qpos))
     finally:
         renderer.close()
     summary["video"] = str(path)
