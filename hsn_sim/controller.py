@@ -293,6 +293,7 @@ class Controller:
         self.env = TrackingEnv(
             library, future_frames=self.future_frames, far_frames=far_frames, termination_distance=np.inf, failure_weighted=False
         )
+        self.env.steps_after_termination = True  # a fall kept stays on screen, or is reset onto the reference
         self.frame = 0
         _ = generator.bank.entry_features, generator.bank.root_tracks  # built once, before planning is timed
         self._ensure_buffer()

@@ -53,6 +53,8 @@ Version history: v0, first release.
 
 from __future__ import annotations
 
+import copy
+import warnings
 from dataclasses import dataclass
 
 import gymnasium as gym
@@ -111,11 +113,13 @@ class EnvState:
     physics: np.ndarray
     clip_index: int
     frame: int
-    warnings: int
+    warnings: np.ndarray  # MuJoCo's own counters (data.warning.number), restored with the state
+    ended: str | None = None
 
 
 class TrackingEnv(gym.Env):
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": CONTROL_HZ}
+    steps_after_termination = False  # True: a caller that keeps a fallen character going says so (no warning)
 
     def __init__(
         self,
@@ -151,7 +155,7 @@ class TrackingEnv(gym.Env):
 
         self.humanoid = load_humanoid()
         h = self.humanoid
-        self.model = h.model
+        self.model = copy.copy(h.model)  # this env's own: a change to model.opt here must not reach other envs
         self.data = mujoco.MjData(self.model)
         self.substeps = int(round(1.0 / (CONTROL_HZ * self.model.opt.timestep)))
         self.body_ids = h.body_ids
@@ -173,6 +177,8 @@ class TrackingEnv(gym.Env):
             -np.inf, np.inf, shape=(observation_size(future_frames, phase_obs, self.far_frames),), dtype=np.float32
         )
         self.clip_index, self.frame = 0, 0
+        self._ended: str | None = None  # how the episode ended: "terminated", "truncated" or None
+        self._warned_after_end = False
         self._renderer = None
         self._viewer = None
 
@@ -180,8 +186,13 @@ class TrackingEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         options = options or {}
+        self._ended = None
         if "clip" in options:
-            self.clip_index = int(options["clip"])
+            n = len(self.library.clips)
+            clip = options["clip"]
+            if isinstance(clip, bool) or not isinstance(clip, (int, np.integer)) or not 0 <= clip < n:
+                raise ValueError(f"options['clip'] = {clip!r}: give a clip index 0 to {n - 1} (the library has {n} clips)")
+            self.clip_index = int(clip)
             self.frame = int(options.get("frame", 0))
         else:
             self.clip_index, self.frame = self.library.sample(self.np_random, min_frames_left=2)
@@ -203,6 +214,16 @@ class TrackingEnv(gym.Env):
             raise ValueError(f"action has shape {action.shape}, expected {self.action_space.shape}")
         if not np.all(np.isfinite(action)):
             raise ValueError(f"action contains NaN or inf at indices {np.flatnonzero(~np.isfinite(action)).tolist()}")
+        if self.frame + 1 >= len(self.library.clips[self.clip_index]):
+            raise RuntimeError(
+                f"the episode was truncated at the end of clip {self.library.clips[self.clip_index].name!r} "
+                f"(frame {self.frame}); call reset()"
+            )
+        if self._ended == "terminated" and not self._warned_after_end and not self.steps_after_termination:
+            warnings.warn(
+                "step() after the episode terminated (the character fell or lost the reference); call reset()", stacklevel=2
+            )
+            self._warned_after_end = True
         clip = self.library.clips[self.clip_index]
         target = clip.qpos[self.frame + 1, self.hinge_qpos] + self.action_scale * np.clip(action, -1.0, 1.0)
         self.data.ctrl[:] = np.clip(target, self.ctrl_low, self.ctrl_high)
@@ -214,6 +235,7 @@ class TrackingEnv(gym.Env):
             if self.failure_weighted:
                 self.library.record(self.clip_index, True)
             obs = np.zeros(self.observation_space.shape, np.float32)
+            self._ended = "terminated"
             return obs, 0.0, True, False, info
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_comPos(self.model, self.data)
@@ -235,6 +257,8 @@ class TrackingEnv(gym.Env):
         }
         if (terminated or truncated) and self.failure_weighted:
             self.library.record(self.clip_index, terminated)
+        if terminated or truncated:
+            self._ended = "terminated" if terminated else "truncated"
         if self.render_mode == "human":
             self.render()
         return self._observation(), reward, terminated, truncated, info
@@ -244,12 +268,16 @@ class TrackingEnv(gym.Env):
         """Everything the next step depends on besides the library (the controller rewinds with it)."""
         physics = np.empty(mujoco.mj_stateSize(self.model, PHYSICS_STATE))
         mujoco.mj_getState(self.model, self.data, physics, PHYSICS_STATE)
-        return EnvState(physics, self.clip_index, self.frame, self._warnings)
+        return EnvState(physics, self.clip_index, self.frame, self.data.warning.number.copy(), self._ended)
 
     def restore_state(self, state: EnvState) -> None:
+        """Back to a saved state, MuJoCo's warning counters included: else every later step would report the
+        warning of the step undone again."""
         mujoco.mj_setState(self.model, self.data, state.physics, PHYSICS_STATE)
         mujoco.mj_forward(self.model, self.data)
-        self.clip_index, self.frame, self._warnings = state.clip_index, state.frame, state.warnings
+        self.data.warning.number[:] = state.warnings
+        self.clip_index, self.frame, self._ended = state.clip_index, state.frame, state.ended
+        self._warnings = self._warning_count()
         self._update_state()
 
     def _warning_count(self) -> int:

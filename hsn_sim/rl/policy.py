@@ -12,6 +12,7 @@ import json
 import pickle
 import platform
 import shutil
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -98,6 +99,15 @@ class TrackerPolicy:
         if model.observation_space.shape != (expected,) or normalizer.obs_rms.mean.shape != (expected,):
             raise ValueError(f"{folder}: observation size {model.observation_space.shape} does not match the layout ({expected})")
         normalizer.training = False
+        import mujoco
+
+        trained = meta.get("packages", {}).get("mujoco")
+        if trained != mujoco.__version__:  # the physics may differ: the policy may track worse than its card says
+            warnings.warn(
+                f"{folder}: trained with MuJoCo {trained}, running MuJoCo {mujoco.__version__}; "
+                "physics can differ between versions, so it may track worse than it was measured to",
+                stacklevel=2,
+            )
         return cls(model=model, normalizer=normalizer, meta=meta, path=folder)
 
 
