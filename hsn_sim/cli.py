@@ -151,6 +151,16 @@ def load_reference(path: str, args):
     return ReferenceTrajectory.from_motion(motion), motion.positions
 
 
+def _video_size(text: str) -> tuple[int, int]:
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise ValueError(f"--size {text!r} is not WIDTHxHEIGHT, e.g. 640x480") from None
+    if not (16 <= width <= 4096 and 16 <= height <= 4096 and width % 16 == 0 and height % 16 == 0):
+        raise ValueError(f"--size {text!r}: width and height must be multiples of 16 from 16 to 4096")
+    return width, height
+
+
 def cmd_play(args) -> int:
     from hsn_sim.viz.render import NoDisplayError, VideoSettings, has_display, play_in_viewer, write_video
 
@@ -163,7 +173,7 @@ def cmd_play(args) -> int:
     if args.save_reference:
         ref.save(args.save_reference)
     if args.video:
-        width, height = (int(v) for v in args.size.lower().split("x"))
+        width, height = _video_size(args.size)
         settings = VideoSettings(width=width, height=height, camera=args.camera, quality=args.quality)
         out = write_video(ref, args.video, ghost=joints, ghost_mode=args.ghost, settings=settings)
         print(f"{out}: {len(ref)} frames at {ref.fps:g} fps ({ref.duration:.1f} s), {width}x{height}, camera {args.camera}")
@@ -224,6 +234,7 @@ def cmd_train_tracker(args) -> int:
 
 
 def cmd_train_style(args) -> int:
+    _check_device(args.device)
     from hsn_sim.generator.style import StyleNetConfig
     from hsn_sim.generator.train_style import StyleTrainConfig, train_style
 
@@ -243,6 +254,7 @@ def cmd_train_style(args) -> int:
 
 
 def cmd_train_interp(args) -> int:
+    _check_device(args.device)
     from hsn_sim.generator.train_interp import InterpTrainConfig, train_interp
 
     config = InterpTrainConfig(
@@ -321,6 +333,13 @@ def cmd_eval_style(args) -> int:
     return 0
 
 
+def _check_device(device: str) -> None:
+    import torch
+
+    if device == "cuda" and not torch.cuda.is_available():
+        raise RuntimeError(f"--device cuda, but this torch {torch.__version__} sees no CUDA GPU; use --device cpu")
+
+
 def _goal(text: str):
     try:
         x, y = (float(v) for v in text.split(","))
@@ -348,6 +367,11 @@ def cmd_generate(args) -> int:
     torch.set_num_threads(1)
     if not args.goal and args.segments is None:
         raise ValueError("give --goal X,Y (one or more) or --segments L")
+    if args.goal:
+        from hsn_sim.controller import check_goal_list
+
+        check_goal_list(np.zeros(2), np.array(args.goal), None)  # the demo's rule: each goal within reach of the last
+    _check_device(args.device)
     cache = Path(args.cache) if args.cache else cache_dir()
     bank = MemoryBank.from_dataset(Dataset.load(cache), args.bank_split)
     interp = InterpModel.load(args.interp_model) if args.interp_model else default_interp_model()
@@ -761,10 +785,13 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (ValueError, KeyError, FileNotFoundError, RuntimeError) as exc:
+    except (ValueError, KeyError, OSError, RuntimeError) as exc:
         message = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
         print(f"hsn-sim: error: {message}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("hsn-sim: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -43,6 +43,9 @@ as the run goes (:func:`hsn_sim.viz.demo.record_video`).
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import sys
 import time
 from collections import deque
 from collections.abc import Callable
@@ -64,6 +67,15 @@ REACH_SPEED = 1.5  # m/s: a brisk walk, the pace a goal list must be reachable a
 SAME_FALL_SECONDS = 1.0  # a fall this soon after the last one (or before it) is a retry of that one
 GOALS_WATCHED = 8  # pending goals whose distance a step measures (the next one is the only one it can reach)
 TRIM_FRAMES = 900  # the reference buffer drops frames behind the rewind history 30 s at a time (one copy per 30 s)
+
+
+def _fixed_mmap_threshold() -> None:
+    """Have glibc give arrays of 1 MB and more their own mappings, returned whole when freed. Its default
+    threshold rises as such arrays are freed, after which the reference arrays the controller rebuilds
+    at every plan land on the heap and fragment it: resident memory then grew 1.5 MB a simulated minute."""
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(None).mallopt(-3, 1 << 20)  # M_MMAP_THRESHOLD
 
 
 class Rows:
@@ -250,6 +262,7 @@ class Controller:
         far_frames: tuple[int, ...] = (),
         goal_feed: Callable[[np.ndarray, float], np.ndarray] | None = None,
     ):
+        _fixed_mmap_threshold()
         self.generator = generator
         self.goal_feed = goal_feed  # (previous goal, heading) -> next goal; keeps two goals pending
         if duration is not None and not (np.isfinite(duration) and duration > 0):

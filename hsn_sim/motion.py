@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import functools
 import json
+import zipfile
 from pathlib import Path
 
 import numpy as np
 
+from hsn_sim.io.source import MAX_DISTANCE_M
 from hsn_sim.skeleton import Skeleton, canonical
 
 FPS = 30.0
@@ -243,9 +245,13 @@ class Motion:
                     raise MotionError(f"{path}: saved for another skeleton (joints {names[:3]}...)")
                 positions, fps = f["positions"], float(f["fps"])
                 provenance = json.loads(str(f["provenance"]))
-        except (OSError, KeyError, ValueError) as exc:
+        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as exc:
             if isinstance(exc, MotionError):
                 raise
-            raise MotionError(f"{path}: not a hsn_sim motion file ({exc})") from None
+            raise MotionError(f"{path}: not a hsn_sim motion file ({type(exc).__name__}: {exc})") from None
+        far = ~(np.abs(np.asarray(positions, dtype=np.float64)).max(axis=(1, 2)) <= MAX_DISTANCE_M)  # NaN too
+        if far.any():
+            t = int(np.argmax(far))
+            raise MotionError(f"{path}: frame {t} is not finite or beyond {MAX_DISTANCE_M:g} m from the origin")
         provenance.setdefault("source", str(path))
         return cls(positions, fps, provenance)

@@ -56,6 +56,8 @@ from hsn_sim.retarget import fit_skeleton
 MODEL_VERSION = 3  # 3: the content code's route channels are configurable (default: the ground path)
 WINDOW = 120
 
+MIN_TRANSFER_FRAMES = 2  # the encoders' normalisation needs two frames
+
 
 @dataclass(frozen=True)
 class StyleNetConfig:
@@ -233,6 +235,12 @@ class StyleModel(FeatureCodec):
     def transfer(self, content: Motion, style: Motion, seed: int | None = None) -> Motion:
         """Content's actions and route in the style of ``style``. For a style clip longer than the content,
         ``seed`` picks which stretch of it gives the style (the first one without a seed)."""
+        for role, m in (("content", content), ("style", style)):
+            if len(m) < MIN_TRANSFER_FRAMES:
+                source = m.provenance.get("source", "motion")
+                raise ValueError(
+                    f"{source}: the {role} motion has {len(m)} frame(s); style transfer needs {MIN_TRANSFER_FRAMES} or more"
+                )
         x, yaw, shift = self._content_tensor(content)
         T = x.shape[1]
         s = self._style_tensor(style, T, seed)

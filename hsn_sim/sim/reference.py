@@ -10,6 +10,7 @@ velocity in the world frame, its angular velocity in the pelvis frame).
 from __future__ import annotations
 
 import json
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -141,7 +142,7 @@ class ReferenceTrajectory:
                     provenance=json.loads(str(f["provenance"])),
                     model_sha256=str(f["model_sha256"]),
                 )
-        except (OSError, KeyError, ValueError) as exc:
+        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as exc:
             raise ValueError(f"{path}: cannot load a reference trajectory ({exc})") from None
         if ref.qpos.shape[1] != h.nq:
             raise ValueError(f"{path}: made for a model with nq={ref.qpos.shape[1]}, this humanoid has nq={h.nq}")
@@ -157,5 +158,5 @@ def is_reference_file(path: str | Path) -> bool:
     try:
         with np.load(path, allow_pickle=False) as f:
             return str(f.get("kind", "")) == "ReferenceTrajectory"
-    except (OSError, ValueError):
-        return False
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile):
+        return False  # not one: Motion.load then says what the file is
