@@ -169,11 +169,11 @@ def cmd_play(args) -> int:
             "no display (DISPLAY is not set), so the interactive viewer cannot open; "
             f"render a video instead: hsn-sim play {args.file} --video out.mp4"
         )
+    width, height = _video_size(args.size)
     ref, joints = load_reference(args.file, args)
     if args.save_reference:
         ref.save(args.save_reference)
     if args.video:
-        width, height = _video_size(args.size)
         settings = VideoSettings(width=width, height=height, camera=args.camera, quality=args.quality)
         out = write_video(ref, args.video, ghost=joints, ghost_mode=args.ghost, settings=settings)
         print(f"{out}: {len(ref)} frames at {ref.fps:g} fps ({ref.duration:.1f} s), {width}x{height}, camera {args.camera}")

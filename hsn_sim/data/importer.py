@@ -129,7 +129,8 @@ def _iter_archive(path: Path, prefix: str, on_error: Callable[[str, str], None])
                 else:
                     yield Entry(f"{prefix}/{member.name}", tf.extractfile(member).read())
     except (tarfile.TarError, zipfile.BadZipFile, EOFError, lzma.LZMAError, zlib.error, OSError) as exc:
-        raise MotionFileError(path, f"truncated or corrupt archive ({type(exc).__name__}: {exc})") from None
+        why = " ".join(str(exc).split())  # tarfile lists each method it tried on its own line
+        raise MotionFileError(path, f"truncated or corrupt archive ({type(exc).__name__}: {why})") from None
 
 
 def list_files(root: Path, on_error: Callable[[str, str], None], on_ignore: Callable[[str, str], None]) -> list[Path]:
