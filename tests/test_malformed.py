@@ -323,11 +323,16 @@ def good_cache(mocap, tmp_path_factory):
     return cache
 
 
+N_CASES = 73  # the corpus's length, so that every case is run (one more: raise it)
+
+
 def test_corpus_is_large_enough(mocap):
-    assert len(corpus(mocap)) >= 60
+    import torch
+
+    assert len(corpus(mocap)) == N_CASES - torch.cuda.is_available() >= 60
 
 
-@pytest.mark.parametrize("case", range(72))
+@pytest.mark.parametrize("case", range(N_CASES))
 def test_malformed_input_is_refused_in_one_line(case, mocap, good_cache, tmp_path, capsys):
     cases = corpus(mocap)
     if case >= len(cases):
