@@ -32,7 +32,7 @@ the policy learns from.
 A goal farther than ``MAX_GOAL_DISTANCE`` from the previous one, or a goal list whose path cannot
 be walked within the duration at ``REACH_SPEED``, is refused up front (:func:`check_goal_list`, the one
 rule for every command). With a ``goal_feed`` (:class:`RandomGoals`, ``hsn-sim demo --random-goals``)
-goals keep coming: two are always pending.
+goals keep coming: two always lie beyond those the reference leads to.
 
 Memory stays flat however long a run lasts: the reference buffer drops what lies more than a second
 behind the oldest step the rewinder may return to (in chunks of ``TRIM_FRAMES``). What a run keeps by
@@ -409,7 +409,7 @@ class Controller:
             last = self.goals[-1]
             goal = self.goal_feed(last, float(np.arctan2(*(last - prev)[::-1])))
             if self.planned_goals < len(self.goals):
-                self.goals = check_goal_list(last, np.vstack([self.goals, goal]), None)
+                self.goals = np.vstack([self.goals, check_goal_list(last, goal, None)])
                 self.reached.append(None)
                 self.closest.append(np.inf)
             else:

@@ -149,3 +149,14 @@ def test_links_fifos_and_loops_are_listed(two_folders, tmp_path):
     failed, ignored = dict(report.failed), dict(report.ignored)
     assert "broken symbolic link" in failed["root/broken.bvh"] and "link loop" in failed["root/self.bvh"]
     assert "FIFO" in ignored["root/pipe.bvh"] and "a loop" in ignored["root/loop"]
+
+
+def test_an_interrupt_ends_in_one_line(monkeypatch, capsys):
+    import hsn_sim.cli as cli
+
+    def interrupted(args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "cmd_data_info", interrupted)
+    assert cli.main(["data", "info"]) == 130
+    assert capsys.readouterr().err == "hsn-sim: interrupted\n"
