@@ -56,6 +56,8 @@ def cmd_data_import(args) -> int:
             f"{len(auto)} files mapped from their joint names (no built-in map fits them); "
             f"the mapping chosen: hsn-sim data joints {root / auto[0] if (root / auto[0]).is_file() else auto[0]}"
         )
+    for warning in report.warnings:
+        console.print(f"[yellow]warning[/yellow]: {warning}")
     console.print(
         f"{len(report.clips)} motion files, {sum(c.frames for c in report.clips)} frames imported into {cache / report.name} "
         f"in {report.seconds:.1f} s; {len(report.failed)} skipped"
@@ -92,6 +94,7 @@ def _print_dataset(console, ds, Table) -> None:
 def cmd_data_info(args) -> int:
     from rich.table import Table
 
+    from hsn_sim.data.cache import read_import
     from hsn_sim.data.dataset import Dataset, list_imports
 
     cache = Path(args.cache) if args.cache else cache_dir()
@@ -101,8 +104,17 @@ def cmd_data_info(args) -> int:
         console.print(f"No imported data in {cache}. Run 'hsn-sim data import PATH' (or set {DATA_ENV} and run it without PATH).")
         return 1
     console.print(f"Cache: {cache} (imports: {', '.join(names)})")
-    _print_dataset(console, Dataset.load(cache, names), Table)
-    return 0
+    broken = []
+    for name in names:  # every array checked against its index, NaN and inf included
+        try:
+            read_import(cache, name, finite=True)
+        except ValueError as exc:
+            broken.append(name)
+            print(f"hsn-sim: error: import {name!r}: {exc}", file=sys.stderr)
+    good = [n for n in names if n not in broken]
+    if good:
+        _print_dataset(console, Dataset.load(cache, good), Table)
+    return 1 if broken else 0
 
 
 def cmd_data_download(args) -> int:
@@ -163,6 +175,16 @@ def load_reference(path: str, args):
     return ReferenceTrajectory.from_motion(motion), motion.positions
 
 
+def _video_size(text: str) -> tuple[int, int]:
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise ValueError(f"--size {text!r} is not WIDTHxHEIGHT, e.g. 640x480") from None
+    if not (16 <= width <= 4096 and 16 <= height <= 4096 and width % 16 == 0 and height % 16 == 0):
+        raise ValueError(f"--size {text!r}: width and height must be multiples of 16 from 16 to 4096")
+    return width, height
+
+
 def cmd_play(args) -> int:
     from hsn_sim.viz.render import NoDisplayError, VideoSettings, has_display, play_in_viewer, write_video
 
@@ -171,11 +193,11 @@ def cmd_play(args) -> int:
             "no display (DISPLAY is not set), so the interactive viewer cannot open; "
             f"render a video instead: hsn-sim play {args.file} --video out.mp4"
         )
+    width, height = _video_size(args.size)
     ref, joints = load_reference(args.file, args)
     if args.save_reference:
         ref.save(args.save_reference)
     if args.video:
-        width, height = (int(v) for v in args.size.lower().split("x"))
         settings = VideoSettings(width=width, height=height, camera=args.camera, quality=args.quality)
         out = write_video(ref, args.video, ghost=joints, ghost_mode=args.ghost, settings=settings)
         print(f"{out}: {len(ref)} frames at {ref.fps:g} fps ({ref.duration:.1f} s), {width}x{height}, camera {args.camera}")
@@ -275,6 +297,7 @@ def cmd_train_tracker(args) -> int:
 
 
 def cmd_train_style(args) -> int:
+    _check_device(args.device)
     from hsn_sim.generator.style import StyleNetConfig
     from hsn_sim.generator.train_style import StyleTrainConfig, train_style
 
@@ -294,6 +317,7 @@ def cmd_train_style(args) -> int:
 
 
 def cmd_train_interp(args) -> int:
+    _check_device(args.device)
     from hsn_sim.generator.train_interp import InterpTrainConfig, train_interp
 
     config = InterpTrainConfig(
@@ -372,6 +396,13 @@ def cmd_eval_style(args) -> int:
     return 0
 
 
+def _check_device(device: str) -> None:
+    import torch
+
+    if device == "cuda" and not torch.cuda.is_available():
+        raise RuntimeError(f"--device cuda, but this torch {torch.__version__} sees no CUDA GPU; use --device cpu")
+
+
 def _goal(text: str):
     try:
         x, y = (float(v) for v in text.split(","))
@@ -401,6 +432,11 @@ def cmd_generate(args) -> int:
     torch.set_num_threads(1)
     if not args.goal and args.segments is None:
         raise ValueError("give --goal X,Y (one or more) or --segments L")
+    if args.goal:
+        from hsn_sim.controller import check_goal_list
+
+        check_goal_list(np.zeros(2), np.array(args.goal), None)  # the demo's rule: each goal within reach of the last
+    _check_device(args.device)
     cache = Path(args.cache) if args.cache else cache_dir()
     bank = memory_bank(cache, args.bank_split)
     interp = InterpModel.load(args.interp_model) if args.interp_model else default_interp_model()
@@ -517,7 +553,7 @@ def cmd_demo(args) -> int:
 
     import torch
 
-    from hsn_sim.controller import Controller, ControllerConfig, ZeroPolicy
+    from hsn_sim.controller import Controller, ControllerConfig, RandomGoals, ZeroPolicy
     from hsn_sim.generator.style import default_style_model
     from hsn_sim.paths import packaged_or_path
     from hsn_sim.progress import notice
@@ -538,10 +574,11 @@ def cmd_demo(args) -> int:
     controller = Controller(
         generator,
         policy,
-        goals=args.goal or DEFAULT_GOALS,
+        goals=args.goal or ([] if args.random_goals else DEFAULT_GOALS),
         style=style,
         seed=args.seed,
         duration=args.duration,
+        goal_feed=RandomGoals(args.seed) if args.random_goals else None,
         config=ControllerConfig(reset_on_fall=args.reset_on_fall, **({"rewind_seconds": 0.0} if args.no_rewind else {})),
     )
     if video:
@@ -831,6 +868,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("demo", help="the real-time controller: a simulated humanoid walking to goals")
     p.add_argument("--goal", type=_goal, action="append", help="X,Y ground goal in metres; repeat (default: a built-in scenario)")
     p.add_argument("--style", help="motion file, window id, style label or 'random' (default: none)")
+    p.add_argument(
+        "--random-goals", action="store_true", help="goals keep coming (2-6 m apart, within 15 m of the start) for --duration"
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--duration", type=float, default=30.0, help="seconds of simulated time")
     p.add_argument("--video", help="render to this mp4 (default with neither a display, --json nor --headless: demo.mp4)")
@@ -933,10 +973,13 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(_negative_goals(sys.argv[1:] if argv is None else argv))
     try:
         return args.func(args)
-    except (ValueError, KeyError, FileNotFoundError, RuntimeError) as exc:
+    except (ValueError, KeyError, OSError, RuntimeError) as exc:
         message = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
         print(f"hsn-sim: error: {message}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("hsn-sim: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":
