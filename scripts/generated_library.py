@@ -75,7 +75,9 @@ def main() -> None:
     parser.add_argument("--merge", help="an existing library to merge with")
     parser.add_argument("--share", type=float, default=0.3, help="sampling share of the generated clips after merging")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--interp", default="interp10", help="pretrained interpolator: interp (N = 40) or interp10 (the controller's)")
+    parser.add_argument(
+        "--interp", default="interp10", help="pretrained interpolator: interp (N = 40) or interp10 (the controller's)"
+    )
     parser.add_argument("--cache", default=str(cache_dir()))
     args = parser.parse_args()
     torch.set_num_threads(1)

@@ -165,11 +165,10 @@ def test_bad_actions_and_options_are_refused(library):
     bad[4] = np.nan
     with pytest.raises(ValueError, match=r"NaN or inf at \(env, actuator\) \[\[0, 4\]\]"):
         env.step(bad)
-    with pytest.raises(ValueError, match="clip 11 outside the library.s clips 0..10"):
-        env.reset(options={"clip": 11})
-    with pytest.raises(ValueError, match="clip -1 outside"):
-        env.reset(options={"clip": -1})
-    with pytest.raises(ValueError, match="start frame 500 outside"):
+    for bad in (11, -1, 1.5, True):
+        with pytest.raises(ValueError, match=r"options\['clip'\] = .*: give a clip index 0 to 10"):
+            env.reset(options={"clip": bad})
+    with pytest.raises(ValueError, match=r"options\['frame'\] = 500: clip .* starts at frames 0 to"):
         env.reset(options={"clip": 0, "frame": 500})
 
 

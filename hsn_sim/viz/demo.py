@@ -14,7 +14,6 @@ from pathlib import Path
 import numpy as np
 
 from hsn_sim.envs.track import CONTROL_HZ
-from hsn_sim.progress import progress
 from hsn_sim.viz.render import NoDisplayError, OffscreenRenderer, VideoSettings, add_ghost, has_display
 
 

@@ -26,6 +26,10 @@ from hsn_sim.sim.model import load_humanoid
 PHYSICS_STATE = mujoco.mjtState.mjSTATE_INTEGRATION  # all that mj_step reads
 
 
+def _is_index(value) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+
+
 class TrackingBatch:
     def __init__(self, bank: ReferenceBank, config: TrackingConfig, n: int, threads: int = 1):
         if n < 1:
@@ -86,8 +90,14 @@ class TrackingBatch:
         rng, cfg = self.rngs[i], self.config.perturbation
         if clip is None:
             clip, frame = self.sampler.sample(rng)
-        elif not 0 <= frame < self.bank.length(clip) - 1:
-            raise ValueError(f"start frame {frame} outside clip {self.bank.names[clip]!r}: valid 0..{self.bank.length(clip) - 2}")
+        else:
+            n = len(self.bank)
+            if not _is_index(clip) or not 0 <= clip < n:
+                raise ValueError(f"options['clip'] = {clip!r}: give a clip index 0 to {n - 1} (the library has {n} clips)")
+            last = self.bank.length(clip) - 2
+            if not _is_index(frame) or not 0 <= frame <= last:
+                raise ValueError(f"options['frame'] = {frame!r}: clip {self.bank.names[clip]!r} starts at frames 0 to {last}")
+            clip, frame = int(clip), int(frame)
         m, d = self.models[i], self.datas[i]
         m.geom_friction[self.floor, 0] = self.base_friction[0] * rng.uniform(*cfg.friction)
         scale = rng.uniform(*cfg.mass_scale)

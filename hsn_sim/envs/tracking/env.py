@@ -136,10 +136,7 @@ class TrackingEnv(gym.Env):
         self.batch.rngs[0] = self.np_random
         options = options or {}
         if "clip" in options:
-            clip = int(options["clip"])
-            if not 0 <= clip < len(self.batch.bank):
-                raise ValueError(f"clip {options['clip']} outside the library's clips 0..{len(self.batch.bank) - 1}")
-            self.batch.reset_env(0, clip, int(options.get("frame", 0)))
+            self.batch.reset_env(0, options["clip"], options.get("frame", 0))
         else:
             self.batch.reset_env(0)
         self._done, self._warned = None, False

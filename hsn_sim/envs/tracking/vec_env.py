@@ -56,10 +56,7 @@ class BatchedTrackingEnv(VecEnv):
 
     def _reset(self, i: int, options: dict) -> None:
         if "clip" in options:
-            clip = int(options["clip"])
-            if not 0 <= clip < len(self.batch.bank):
-                raise ValueError(f"clip {clip} outside the library's clips 0..{len(self.batch.bank) - 1}")
-            self.batch.reset_env(i, clip, int(options.get("frame", 0)))
+            self.batch.reset_env(i, options["clip"], options.get("frame", 0))
         else:
             self.batch.reset_env(i)
 
