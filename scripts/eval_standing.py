@@ -1,0 +1,81 @@
+"""Standing: can a Track-v1 tracker hold a standing reference?
+
+A 20 s reference of one standing frame (the model's standing keyframe, or the first frame of a
+clip of a library) held still; EPISODES episodes, each from an initial state perturbed as in
+training (hinges +-0.05 rad, velocities +-0.1 rad/s and m/s, floor friction x [0.5, 1.25], masses
+x [0.9, 1.1], the policy's own TrackingConfig.perturbation) without pushes, unless --pushes; the
+time limit lifted to 20 s. Held: no fall and the mean body error never above 0.5 m.
+
+Usage: python scripts/eval_standing.py POLICY [--episodes 100] [--seconds 20] [--pushes] [--json out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+
+import numpy as np
+
+from hsn_sim.envs.library import MotionLibrary
+from hsn_sim.envs.tracking.batch import TrackingBatch
+from hsn_sim.envs.tracking.config import SamplingConfig, TerminationConfig
+from hsn_sim.envs.tracking.motions import ReferenceBank
+from hsn_sim.envs.tracking.references import held, standing_pose
+from hsn_sim.paths import packaged_or_path
+from hsn_sim.rl.policy import TrackerPolicy
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("policy")
+    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--seconds", type=float, default=20.0)
+    parser.add_argument("--pushes", action="store_true", help="keep the training's pushes too")
+    parser.add_argument("--json")
+    args = parser.parse_args()
+    policy = TrackerPolicy.load(packaged_or_path(args.policy))
+    task = policy.task
+    if task is None:
+        raise SystemExit(f"{args.policy}: a Track-v0 policy; this evaluation runs Track-v1 policies")
+    perturbation = task.perturbation if args.pushes else dataclasses.replace(task.perturbation, push_interval=(0.0, 0.0))
+    config = task.replace(
+        perturbation=perturbation,
+        sampling=SamplingConfig(adaptive=False),
+        termination=TerminationConfig(distance=0.5),
+    )
+    clip = held(standing_pose(), args.seconds + 1.0 / 30)
+    batch = TrackingBatch(ReferenceBank(MotionLibrary([clip]), 30), config, args.episodes, threads=2)
+    for i in range(args.episodes):
+        batch.rngs[i] = np.random.default_rng(i)
+        batch.reset_env(i, 0, 0)
+    steps = int(round(args.seconds * 30))
+    alive = np.ones(args.episodes, bool)
+    held_for = np.zeros(args.episodes)
+    errors = []
+    obs = batch.observe()
+    for t in range(steps):
+        out = batch.step(policy.act_batch(obs))
+        alive &= ~out["terminated"]
+        held_for[alive] = (t + 1) / 30
+        errors.append(out["body_error"][alive])
+        obs = batch.observe()
+    result = {
+        "policy": str(args.policy),
+        "episodes": args.episodes,
+        "seconds": args.seconds,
+        "pushes": bool(args.pushes),
+        "perturbation": dataclasses.asdict(perturbation),
+        "held_share": float(alive.mean()),
+        "mean_seconds_held": float(held_for.mean()),
+        "mean_body_error_mm": float(np.concatenate(errors).mean() * 1000),
+        "final_pelvis_height_m": float(np.mean(batch.qpos[alive, 2])) if alive.any() else None,
+    }
+    print(json.dumps(result, indent=1))
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(result, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
