@@ -5,8 +5,9 @@
 - IK: retargeting frames/s (the first --ik-clips clips of the cache), joint residuals;
 - generation: planning 10 segments and generating 4 segments (about 20 s of motion), against the
   controller's 100 ms planning budget and real time;
-- env: Track-v0 steps/s beside raw mj_step, and PPO env steps/s beside SB3 PPO on gymnasium's
-  Humanoid-v5 with the same network (both in one process, one after the other);
+- env: raw mj_step, Track-v0 and the batched Track-v1 env with random actions, and PPO env steps/s on
+  Track-v1's batched env beside Track-v0 (DummyVecEnv x 2) and gymnasium's Humanoid-v5 with the same
+  network, all in one process one after the other (scripts/bench_env.py);
 - controller: the real-time factor of the whole loop over a 60 s scenario.
 
 This machine is noisy: read ratios, which are measured side by side. Another training process on the
@@ -73,11 +74,19 @@ def summary(name: str, r: dict) -> list[tuple[str, str]]:
             ("generation speed / real time", f"{r['generated_motion_s_mean'] / r['generate_4_segments_s_median']:.0f}x"),
         ]
     if name == "env":
+        b, p = r["batched_v1_random_actions"], r["ppo_track_v1_batched"]
         return [
-            ("Track-v0 env steps/s", f"{r['env_steps_track_v0']:.0f}"),
-            ("raw mj_step/s, same humanoid", f"{r['raw_mj_step_hsn_humanoid']:.0f}"),
-            ("env Python / physics time per step", f"{r['track_v0_python_ms_per_step'] / r['track_v0_physics_ms_per_step']:.2f}"),
-            ("PPO steps/s Track-v0 / Humanoid-v5", f"{r['ppo_ratio_track_over_humanoid_v5']:.3f}"),
+            ("raw mj_step/s, hsn humanoid", f"{r['raw_mj_step_hsn_humanoid']:.0f}"),
+            ("Track-v0 env steps/s (one env, random actions)", f"{r['env_steps_track_v0']:.0f}"),
+            ("Track-v1 batched env steps/s (random actions)", f"{b['steps_per_s']:.0f}"),
+            ("PPO steps/s: Track-v0, DummyVecEnv x 2", f"{r['ppo_steps_track_v0']:.0f}"),
+            ("PPO steps/s: Humanoid-v5, DummyVecEnv x 2", f"{r['ppo_steps_humanoid_v5']:.0f}"),
+            ("PPO steps/s: Track-v1, batched", f"{p['steps_per_s']:.0f}"),
+            ("PPO Track-v1 batched / Track-v0", f"{r['ppo_ratio_v1_batched_over_v0']:.2f}x"),
+            (
+                "Track-v1 PPO us/step: physics / env Python / learner",
+                f"{p['physics_us_per_step']:.0f} / {p['env_python_us_per_step']:.0f} / {p['learner_us_per_step']:.0f}",
+            ),
         ]
     if name == "controller":
         t = r["totals"]
