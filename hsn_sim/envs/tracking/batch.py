@@ -57,6 +57,8 @@ class TrackingBatch:
         self.foot_body = np.array([base.geom_bodyid[g] for g in self.foot_geoms])
         self.allowed_ground = np.zeros(base.ngeom, bool)
         self.allowed_ground[self.foot_geoms] = True
+        self.is_foot = np.zeros((2, base.ngeom), bool)  # [side, geom]: left and right foot boxes
+        self.is_foot[[0, 1], self.foot_geoms] = True
         self.base_mass = base.body_mass.copy()
         self.base_inertia = base.body_inertia.copy()
         self.base_friction = base.geom_friction[self.floor].copy()
@@ -82,6 +84,7 @@ class TrackingBatch:
         self.steps = np.zeros(n, int)  # steps since reset
         self.next_push = np.zeros(n, int)
         self.warnings = np.zeros(n, int)
+        self.warning_numbers = np.zeros((n, self.datas[0].warning.number.shape[0]), int)
         self.physics_error: list[str | None] = [None] * n
 
     # --- episodes ---
@@ -157,7 +160,7 @@ class TrackingBatch:
         self.steps += 1
         for i in range(self.n):
             self._gather(i)
-            self._check_physics(i)
+        self._check_physics()
         return self._evaluate()
 
     def run_physics(self) -> None:
@@ -185,48 +188,56 @@ class TrackingBatch:
         self.cvel[i] = d.cvel[: self.cvel.shape[1]]
         self.centre[i] = d.subtree_com[self.root_body]
         self.foot_pos[i] = d.geom_xpos[self.foot_geoms]
-        self.foot_contact[i] = False
-        self.bad_contact[i] = False
+        self.warning_numbers[i] = d.warning.number
         if d.ncon:
             geom = d.contact.geom
-            other = np.where(geom[:, 0] == self.floor, geom[:, 1], np.where(geom[:, 1] == self.floor, geom[:, 0], -1))
-            other = other[other >= 0]
-            self.bad_contact[i] = bool(np.any(~self.allowed_ground[other]))
-            self.foot_contact[i] = np.isin(self.foot_geoms, other)
+            first, second = geom[:, 0], geom[:, 1]
+            on_floor = (first == self.floor) | (second == self.floor)
+            other = np.where(first == self.floor, second, first)[on_floor]
+            self.bad_contact[i] = not self.allowed_ground[other].all()
+            self.foot_contact[i] = self.is_foot[:, other].any(1)
+        else:
+            self.bad_contact[i] = False
+            self.foot_contact[i] = False
 
-    def _check_physics(self, i: int) -> None:
-        d = self.datas[i]
-        count = int(d.warning.number.sum())
-        if count != self.warnings[i]:
-            names = [mujoco.mjtWarning(k).name for k, c in enumerate(d.warning.number) if c]
-            self.warnings[i] = count
+    def _check_physics(self) -> None:
+        """A MuJoCo warning since the last step, or a non-finite state, marks an environment's physics broken."""
+        counts = self.warning_numbers.sum(1)
+        for i in np.flatnonzero(counts != self.warnings):
+            names = [mujoco.mjtWarning(k).name for k, c in enumerate(self.warning_numbers[i]) if c]
             self.physics_error[i] = f"MuJoCo warning(s) {', '.join(names)}"
-        elif not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
-            self.physics_error[i] = "non-finite state"
+        self.warnings[:] = counts
+        finite = np.isfinite(self.qpos).all(1) & np.isfinite(self.qvel).all(1)
+        for i in np.flatnonzero(~finite):
+            if self.physics_error[i] is None:
+                self.physics_error[i] = "non-finite state"
 
-    def sim_state(self) -> SimState:
+    def sim_state(self, rows: np.ndarray | None = None) -> SimState:
+        """The simulated state of all environments, or of ``rows``."""
+        r = slice(None) if rows is None else np.asarray(rows)
         b = slice(1, len(self.body_ids) + 1)
-        w, v = self.cvel[:, b, :3], self.cvel[:, b, 3:]
-        centre = self.centre[:, None]
-        pos = self.xpos[:, b]
-        n = self.n
+        qpos, qvel, cvel, foot_pos = self.qpos[r], self.qvel[r], self.cvel[r], self.foot_pos[r]
+        n = len(qpos)
+        w, v = cvel[:, b, :3], cvel[:, b, 3:]
+        centre = self.centre[r][:, None]
+        pos = self.xpos[r][:, b]
         linear = v + _cross(w.reshape(-1, 3), (pos - centre).reshape(-1, 3)).reshape(n, -1, 3)
-        at_com = v + _cross(w.reshape(-1, 3), (self.xipos[:, b] - centre).reshape(-1, 3)).reshape(n, -1, 3)
+        at_com = v + _cross(w.reshape(-1, 3), (self.xipos[r][:, b] - centre).reshape(-1, 3)).reshape(n, -1, 3)
         com_vel = (self.mass[None, :, None] * at_com).sum(1) / self.mass.sum()
-        wf, vf = self.cvel[:, self.foot_body, :3], self.cvel[:, self.foot_body, 3:]
-        foot_vel = vf + _cross(wf.reshape(-1, 3), (self.foot_pos - centre).reshape(-1, 3)).reshape(n, 2, 3)
+        wf, vf = cvel[:, self.foot_body, :3], cvel[:, self.foot_body, 3:]
+        foot_vel = vf + _cross(wf.reshape(-1, 3), (foot_pos - centre).reshape(-1, 3)).reshape(n, 2, 3)
         return SimState(
-            joint_pos=self.qpos[:, 7:],
-            joint_vel=self.qvel[:, 6:],
-            root_lin_vel=self.qvel[:, 0:3],
-            root_ang_vel=self.qvel[:, 3:6],
+            joint_pos=qpos[:, 7:],
+            joint_vel=qvel[:, 6:],
+            root_lin_vel=qvel[:, 0:3],
+            root_ang_vel=qvel[:, 3:6],
             body_pos=pos,
-            body_rot=self.xmat[:, b].reshape(n, -1, 3, 3),
+            body_rot=self.xmat[r][:, b].reshape(n, -1, 3, 3),
             body_vel=linear,
             body_angvel=w,
             com_vel=com_vel,
             foot_vel=foot_vel,
-            foot_contact=self.foot_contact.copy(),
+            foot_contact=self.foot_contact[r].copy(),
         )
 
     def _evaluate(self) -> dict:
@@ -244,7 +255,6 @@ class TrackingBatch:
         fell[broken] = drifted[broken] = False
         terminated = fell | drifted | broken
         ended = self.frame >= self.bank.last[self.clip] - self.bank.start[self.clip]
-        self._sim = sim
         return {
             "reward": reward,
             "reward_terms": terms,
@@ -256,21 +266,22 @@ class TrackingBatch:
             "physics_error": list(self.physics_error),
         }
 
-    def observe(self) -> np.ndarray:
+    def observe(self, rows: np.ndarray | None = None) -> np.ndarray:
+        """Observations of all environments, or of ``rows``; zeros where the physics broke."""
         cfg = self.config.observation
-        sim = self.sim_state()
-        g = self.bank.start[self.clip] + self.frame
-        last = self.bank.last[self.clip]
+        r = slice(None) if rows is None else np.asarray(rows)
+        sim = self.sim_state(rows)
+        clip, frame = self.clip[r], self.frame[r]
+        g = self.bank.start[clip] + frame
+        last = self.bank.last[clip]
         refs = []
         for k in cfg.offsets:
             t = np.minimum(g + k, last)
             refs.append((self.bank.body_pos[t], self.bank.body_rot[t], self.bank.body_vel[t]))
-        phase = None
-        if cfg.phase:
-            phase = self.frame / np.maximum(last - self.bank.start[self.clip], 1)
+        phase = frame / np.maximum(last - self.bank.start[clip], 1) if cfg.phase else None
         with np.errstate(invalid="ignore", over="ignore"):
             obs = observations.observe(cfg, sim, refs, phase)
-        broken = [i for i, e in enumerate(self.physics_error) if e is not None]
+        broken = np.array([e is not None for e in self.physics_error])[r]
         obs[broken] = 0.0
         return obs
 

@@ -89,7 +89,7 @@ class BatchedTrackingEnv(VecEnv):
         for i in done_ids:
             self._reset(i, {})
         if len(done_ids):
-            obs[done_ids] = b.observe()[done_ids]
+            obs[done_ids] = b.observe(done_ids)
         self.last_step = out
         return obs, out["reward"].astype(np.float32), dones, infos
 
