@@ -283,7 +283,7 @@ def cmd_train_tracker(args) -> int:
         controller_cache=str(cache),
         init_from=args.init_from,
     )
-    if args.resume and (args.motions or args.eval_motions):
+    if args.resume and (args.motions or args.eval_motions) and not (Path(args.resume) / "policy.json").is_file():
         _change_run_libraries(Path(args.resume), args, log_folder, cache)
     if v1 and (args.phase or args.far_frames):
         from hsn_sim.envs.tracking import TrackingConfig
@@ -291,7 +291,14 @@ def cmd_train_tracker(args) -> int:
 
         task = TrackingConfig.from_dict(config.task)
         config.task = task.replace(observation=ObservationConfig(far_frames=tuple(args.far_frames), phase=args.phase)).to_dict()
-    run = train_tracker(config, resume=args.resume, timesteps=args.timesteps)
+    resume = args.resume
+    if resume and (Path(resume) / "policy.json").is_file():  # an exported policy (a milestone): a new run from it
+        from hsn_sim.rl.train import run_from_policy
+
+        motions_path = _library_path(args.motions, "train", log_folder, cache) if args.motions else None
+        eval_path = _library_path(args.eval_motions, "held_out", log_folder, cache) if args.eval_motions else None
+        resume = str(run_from_policy(Path(resume), log_folder, motions_path, eval_path))
+    run = train_tracker(config, resume=resume, timesteps=args.timesteps)
     print(f"run folder: {run}")
     return 0
 
@@ -699,16 +706,15 @@ def cmd_eval_tracker(args) -> int:
 
 
 def cmd_export_tracker(args) -> int:
-    import yaml
 
-    from hsn_sim.rl.policy import export_onnx, export_policy
+    from hsn_sim.rl.policy import export_onnx
+    from hsn_sim.rl.train import export_run
 
     run = Path(args.run)
     if not (run / "config.yml").is_file():
         raise FileNotFoundError(f"{run}: not a training run (no config.yml)")
-    config = yaml.safe_load((run / "config.yml").read_text())
     model, stats = _run_model(run, args.checkpoint)
-    out = export_policy(model, stats, Path(args.output), config, {"source_run": run.name, "source_model": model.name})
+    out = export_run(run, Path(args.output), (model, stats))
     print(f"exported {model} to {out}")
     if args.onnx:
         print(f"ONNX graph (observation normalisation and policy): {export_onnx(out)}")
@@ -792,7 +798,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--timesteps", type=int, help="total env steps (default 2,000,000; a resumed run keeps its config.yml's)")
     p.add_argument("--n-envs", type=int, help="environments (Track-v1: stepped together in one process, default 64; v0: 2)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--resume", help="run folder to continue from its newest checkpoint")
+    p.add_argument(
+        "--resume",
+        help="run folder to continue from its newest checkpoint, or an exported policy (a milestone in policies/) to "
+        "continue in a new run folder",
+    )
     p.add_argument(
         "--log-folder",
         help="runs go to LOG_FOLDER/ppo/Track-vN_M (default: $HSN_SIM_RUNS or ./runs; keep it outside the work tree)",

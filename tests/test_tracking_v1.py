@@ -263,3 +263,18 @@ def test_a_v1_run_validates_checkpoints_its_sampler_and_resumes(library, tmp_pat
     assert np.array_equal(loaded["attempts"], saved["attempts"])  # the sampler resumed with its statistics
     assert PPO.load(run / "Track-v1.zip").num_timesteps == 384
     assert len((run / "validation.csv").read_text().splitlines()) == 4
+
+    # a milestone exported into a policy folder resumes on another machine, in a new run folder
+    from hsn_sim.rl.policy import TrackerPolicy
+    from hsn_sim.rl.train import export_run, latest_checkpoint, run_from_policy
+
+    milestone = export_run(run, tmp_path / "milestone", latest_checkpoint(run)[:2])
+    assert TrackerPolicy.load(milestone).task == config.tracking
+    assert json.loads((milestone / "policy.json").read_text())["num_timesteps"] == 384
+    loaded.clear()
+    second = run_from_policy(milestone, tmp_path / "elsewhere")
+    train_tracker(config, resume=str(second), progress_bar=False, timesteps=512)
+    with np.load(milestone / "sampling.npz") as f:
+        assert np.array_equal(loaded["attempts"], f["attempts"])
+    assert PPO.load(second / "Track-v1.zip").num_timesteps == 512
+    assert len((second / "validation.csv").read_text().splitlines()) == 5  # the curve goes on

@@ -34,6 +34,7 @@ import csv
 import json
 import os
 import re
+import shutil
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -278,6 +279,60 @@ def latest_checkpoint(run: Path) -> tuple[Path, Path, int]:
         raise FileNotFoundError(f"{run}: no checkpoint with its normalisation statistics in {run / 'checkpoints'}")
     steps, zip_path, stats = max(found)
     return zip_path, stats, steps
+
+
+def run_from_policy(policy: Path, log_folder: Path, motions: str | None = None, eval_motions: str | None = None) -> Path:
+    """A new run folder that resumes an exported policy's training (its ``training.yml``, weights with
+    the optimizer's state, statistics and sampler statistics) as a checkpoint, e.g. a milestone of
+    ``policies/`` on another machine. Its libraries are ``motions`` / ``eval_motions`` when given (the
+    recorded paths belong to the machine it was trained on)."""
+    policy = Path(policy)
+    if not (policy / "training.yml").is_file():
+        raise FileNotFoundError(f"{policy}: no training.yml; only a policy exported from a run can be resumed")
+    saved = yaml.safe_load((policy / "training.yml").read_text())
+    saved.update({k: v for k, v in (("motions", motions), ("eval_motions", eval_motions)) if v})
+    missing = [f"{k}={saved[k]}" for k in ("motions", "eval_motions") if saved.get(k) and not Path(saved[k]).is_file()]
+    if missing:
+        raise FileNotFoundError(
+            f"{policy}: its libraries are not on this machine ({', '.join(missing)}); give --motions/--eval-motions"
+        )
+    steps = int(json.loads((policy / "policy.json").read_text())["num_timesteps"])
+    config = TrackerConfig(**{**saved, "log_folder": str(log_folder)})
+    run = next_run_folder(log_folder, config.run_prefix)
+    (run / "checkpoints").mkdir(parents=True)
+    (run / "config.yml").write_text(yaml.safe_dump(asdict(config), sort_keys=False))
+    shutil.copyfile(policy / "model.zip", run / "checkpoints" / f"rl_model_{steps}_steps.zip")
+    shutil.copyfile(policy / "vecnormalize.pkl", run / "checkpoints" / f"rl_model_vecnormalize_{steps}_steps.pkl")
+    if (policy / "sampling.npz").is_file():
+        shutil.copyfile(policy / "sampling.npz", run / "checkpoints" / f"rl_model_sampling_{steps}_steps.npz")
+    for name in ("validation.csv", "timing.json"):
+        if (policy / name).is_file():
+            shutil.copyfile(policy / name, run / name)
+    (run / "changes.log").write_text(f"{time.strftime('%Y-%m-%d %H:%M:%S')} resumed from {policy} at {steps} steps\n")
+    return run
+
+
+def export_run(run: Path, out: Path, checkpoint: tuple[Path, Path]) -> Path:
+    """Export a run's model (``checkpoint``: model zip and statistics) as a policy folder that can also be
+    resumed (:func:`run_from_policy`): its training.yml, step count, sampler statistics and learning curve."""
+    from stable_baselines3 import PPO
+
+    from hsn_sim.rl.policy import export_policy
+
+    model, stats = checkpoint
+    steps = int(PPO.load(model, device="cpu").num_timesteps)
+    config = yaml.safe_load((run / "config.yml").read_text())
+    folder = export_policy(
+        model, stats, out, config, {"source_run": run.name, "source_model": model.name, "num_timesteps": steps}
+    )
+    shutil.copyfile(run / "config.yml", folder / "training.yml")
+    sampling = run / "checkpoints" / f"rl_model_sampling_{steps}_steps.npz"
+    if sampling.is_file():
+        shutil.copyfile(sampling, folder / "sampling.npz")
+    for name in ("validation.csv", "timing.json"):
+        if (run / name).is_file():
+            shutil.copyfile(run / name, folder / name)
+    return folder
 
 
 def saved_config(run: Path, timesteps: int | None = None) -> TrackerConfig:
