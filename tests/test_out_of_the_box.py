@@ -129,6 +129,7 @@ def short_run(tmp_path_factory):
     MotionLibrary.packaged().subset(2).save(root / "lib.npz")
     config = TrackerConfig(
         motions=str(root / "lib.npz"),
+        n_envs=2,
         timesteps=256,
         n_steps=128,
         batch_size=128,
@@ -144,8 +145,16 @@ def short_run(tmp_path_factory):
 def test_a_short_run_exports_its_final_model_and_a_failed_export_leaves_nothing(short_run, tmp_path, capsys):
     assert not (short_run / "best_model.zip").exists()
     out = tmp_path / "policy"
-    assert main(["export", "tracker", str(short_run), "-o", str(out)]) == 0
-    assert json.loads((out / "policy.json").read_text())["source_model"] == "Track-v0.zip"
+    assert main(["export", "tracker", str(short_run), "-o", str(out), "--onnx"]) == 0
+    assert json.loads((out / "policy.json").read_text())["source_model"] == "Track-v1.zip"
+    import onnxruntime
+
+    from hsn_sim.rl.policy import TrackerPolicy
+
+    policy = TrackerPolicy.load(out)  # a Track-v1 policy: the ONNX graph acts as it does
+    obs = np.random.default_rng(0).normal(size=(10, policy.model.observation_space.shape[0])).astype(np.float32)
+    (onnx_actions,) = onnxruntime.InferenceSession(str(out / "policy.onnx")).run(None, {"obs": obs})
+    assert np.abs(onnx_actions - policy.act_batch(obs)).max() <= 1e-5
     missing = tmp_path / "never"
     assert main(["export", "tracker", str(short_run), "-o", str(missing), "--checkpoint", "best"]) == 2
     assert "no best model" in capsys.readouterr().err and not missing.exists()

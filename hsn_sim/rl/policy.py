@@ -175,8 +175,12 @@ def export_onnx(folder: str | Path, opset: int = ONNX_OPSET) -> Path:
     to the deterministic action (``action``, clipped to the action space, as :meth:`TrackerPolicy.act`),
     the observation normalisation (VecNormalize's mean, variance, epsilon and clip) included. The opset is
     recorded in ``policy.json``."""
+    import importlib.util
+
     import torch
 
+    if importlib.util.find_spec("onnx") is None:
+        raise ImportError('ONNX export needs the onnx package: pip install "hsn_sim[onnx]" (or -e ".[onnx]" in a checkout)')
     folder = Path(folder)
     policy = TrackerPolicy.load(folder)
     norm, sb3 = policy.normalizer, policy.model.policy
