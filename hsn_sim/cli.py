@@ -983,7 +983,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(_negative_goals(sys.argv[1:] if argv is None else argv))
     try:
         return args.func(args)
-    except (ValueError, KeyError, OSError, RuntimeError) as exc:
+    except (ValueError, KeyError, OSError, RuntimeError, ImportError) as exc:  # ImportError: an optional extra missing
         message = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
         print(f"hsn-sim: error: {message}", file=sys.stderr)
         return 2
