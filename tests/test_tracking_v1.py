@@ -278,3 +278,17 @@ def test_a_v1_run_validates_checkpoints_its_sampler_and_resumes(library, tmp_pat
         assert np.array_equal(loaded["attempts"], f["attempts"])
     assert PPO.load(second / "Track-v1.zip").num_timesteps == 512
     assert len((second / "validation.csv").read_text().splitlines()) == 5  # the curve goes on
+
+
+def test_restoring_a_saved_state_replays_exactly_and_forgets_later_warnings(library):
+    from hsn_sim.envs.tracking.batch import TrackingBatch
+
+    batch = TrackingBatch(ReferenceBank(library, 30), FIXED.evaluation(), 1)
+    batch.reset_env(0, 0, 0)
+    saved = batch.save_state(0)
+    actions = np.random.default_rng(0).uniform(-0.2, 0.2, (5, 1, 35))
+    first = [batch.step(a)["reward"][0] for a in actions]
+    batch.datas[0].warning.number[2] += 1  # a warning after the snapshot (as a physics error would leave)
+    batch.restore_state(0, saved)
+    assert [batch.step(a)["reward"][0] for a in actions] == first
+    assert batch.physics_error[0] is None

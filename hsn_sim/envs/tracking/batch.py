@@ -31,6 +31,8 @@ def _is_index(value) -> bool:
 
 
 class TrackingBatch:
+    """n environments over one ReferenceBank; reset, step, observe and save/restore by index."""
+
     def __init__(self, bank: ReferenceBank, config: TrackingConfig, n: int, threads: int = 1):
         if n < 1:
             raise ValueError(f"a batch needs at least one environment, got n={n}")
