@@ -242,7 +242,8 @@ def _library_path(spec: str, split: str, log_folder: Path, cache: Path) -> str:
 
 
 def _change_run_libraries(run: Path, args, log_folder: Path, cache: Path) -> None:
-    """A resumed run continues on other libraries (config.yml updated; the change logged in changes.log)."""
+    """A resumed run continues on other libraries or another Ray cluster (config.yml updated; the change
+    logged in changes.log)."""
     import time
 
     import yaml
@@ -253,6 +254,8 @@ def _change_run_libraries(run: Path, args, log_folder: Path, cache: Path) -> Non
         changed["motions"] = _library_path(args.motions, "train", log_folder, cache)
     if args.eval_motions:
         changed["eval_motions"] = _library_path(args.eval_motions, "held_out", log_folder, cache)
+    if args.ray:
+        changed.update(ray=args.ray, **({"ray_workers": args.ray_workers} if args.ray_workers else {}))
     (run / "config.yml").write_text(yaml.safe_dump({**saved, **changed}, sort_keys=False))
     with open(run / "changes.log", "a") as f:
         f.write(f"{time.strftime('%Y-%m-%d %H:%M:%S')} {changed}\n")
@@ -264,6 +267,8 @@ def cmd_train_tracker(args) -> int:
     log_folder = Path(args.log_folder or default_log_folder())
     cache = Path(args.cache) if args.cache else cache_dir()
     v1 = args.env == "v1"
+    if args.ray_workers and not args.ray:
+        raise ValueError("--ray-workers needs --ray ADDRESS (or --ray local)")
     motions = args.motions or ("all" if v1 else "locomotion")
     eval_motions = args.eval_motions or motions
     config = TrackerConfig(
@@ -282,8 +287,9 @@ def cmd_train_tracker(args) -> int:
         controller_envs=args.controller_envs,
         controller_cache=str(cache),
         init_from=args.init_from,
+        **({"ray": args.ray, "ray_workers": args.ray_workers or 1} if args.ray else {}),
     )
-    if args.resume and (args.motions or args.eval_motions):
+    if args.resume and (args.motions or args.eval_motions or args.ray):
         _change_run_libraries(Path(args.resume), args, log_folder, cache)
     if v1 and (args.phase or args.far_frames):
         from hsn_sim.envs.tracking import TrackingConfig
@@ -818,6 +824,13 @@ def build_parser() -> argparse.ArgumentParser:
         "the reference planned live from the cache's walks); the evaluation then runs there",
     )
     p.add_argument("--init-from", help="exported policy folder to start from (fine-tuning; a new run with its own step count)")
+    p.add_argument(
+        "--ray",
+        metavar="ADDRESS",
+        help="collect rollouts on a Ray cluster (host:port of its head, or 'local' for one on this machine; "
+        'needs pip install -e ".[ray]"): --ray-workers actors of --n-envs environments each, one core each',
+    )
+    p.add_argument("--ray-workers", type=int, help="with --ray: how many workers (default 1)")
     p.set_defaults(func=cmd_train_tracker)
 
     p = train.add_parser("style", help="the short-range content/style model on the cache's training windows")

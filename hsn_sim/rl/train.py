@@ -99,6 +99,8 @@ class TrackerConfig:
     eval_episodes: int = 10  # Track-v0's EvalCallback episodes
     validation_clips: int = 64  # Track-v1: validation clips tracked at each evaluation (spread over the library)
     device: str = "cpu"
+    ray: str | None = None  # Track-v1 on a Ray cluster: its address, or "local" (hsn_sim.rl.ray_env)
+    ray_workers: int = 1  # with ray: Ray actors of n_envs environments each
 
     def __post_init__(self):
         if self.env_id not in (ENV_ID, V0_ENV_ID):
@@ -109,7 +111,20 @@ class TrackerConfig:
             if self.controller_envs:
                 raise ValueError("controller_envs runs hsn_sim/ControlTrack-v0, whose tracker is Track-v0's")
             self.task = TrackingConfig.from_dict(self.task).to_dict() if self.task else TrackingConfig().to_dict()
+        if self.ray:
+            from hsn_sim.rl.ray_env import require_ray
+
+            if self.env_id != ENV_ID:
+                raise ValueError(f"ray runs {ENV_ID}'s batched environments, not {self.env_id}")
+            if self.ray_workers < 1:
+                raise ValueError(f"ray_workers must be >= 1, got {self.ray_workers}")
+            require_ray()
         self.far_frames = list(check_far_frames(self.far_frames, self.future_frames))
+
+    @property
+    def envs_total(self) -> int:
+        """Environments the learner sees: n_envs, or n_envs of each of ray_workers."""
+        return self.n_envs * (self.ray_workers if self.ray else 1)
 
     @property
     def run_prefix(self) -> str:
@@ -171,6 +186,10 @@ def controller_generator(config: TrackerConfig):
 
 def make_vec_env(library: MotionLibrary, config: TrackerConfig, seed: int, n: int, controller_envs: int = 0, generator=None):
     """n environments, the last ``controller_envs`` of them in the controller's loop; Track-v1's batched."""
+    if config.ray:
+        from hsn_sim.rl.ray_env import ray_vec_env
+
+        return VecMonitor(ray_vec_env(library, config, seed), info_keywords=("fell",))
     if config.env_id == ENV_ID:
         env = BatchedTrackingEnv(library, n, config.tracking, threads=config.threads)
         env.seed(seed)
@@ -336,11 +355,11 @@ def train_tracker(
         if sampling.is_file():
             with np.load(sampling) as f:
                 try:
-                    batch_env(envs).batch.sampler.load_state(dict(f))
+                    start_sampler(envs).load_state(dict(f))
                 except ValueError as exc:  # the run goes on with another library: its statistics start afresh
                     print(f"{sampling}: not loaded ({exc}); failure statistics start afresh")
     checkpoints = (SamplingCheckpoint if v1 else CheckpointCallback)(
-        save_freq=max(config.checkpoint_every // config.n_envs, 1),
+        save_freq=max(config.checkpoint_every // config.envs_total, 1),
         save_path=str(run / "checkpoints"),
         save_vecnormalize=True,
     )
@@ -352,7 +371,7 @@ def train_tracker(
         evaluator = EvalWithStats(
             eval_env,
             n_eval_episodes=config.eval_episodes,
-            eval_freq=max(config.eval_every // config.n_envs, 1),
+            eval_freq=max(config.eval_every // config.envs_total, 1),
             log_path=str(run),
             best_model_save_path=str(run),
             deterministic=True,
@@ -371,23 +390,33 @@ def train_tracker(
     else:
         model.learn(
             total_timesteps=remaining,
-            callback=CallbackList([checkpoints, evaluator]),
+            callback=CallbackList([checkpoints, evaluator, *ray_callbacks(config)]),
             reset_num_timesteps=not resume,
             progress_bar=progress_bar,
             tb_log_name="PPO",
         )
     model.save(run / f"{config.run_prefix}.zip")
     envs.save(str(run / "vecnormalize.pkl"))
+    envs.close()  # a Ray run's workers free their cores
     with open(run / "timing.json", "a") as f:
         f.write(json.dumps({"steps": int(model.num_timesteps), "seconds": time.time() - start, "resumed": bool(resume)}) + "\n")
     return run
 
 
-def batch_env(envs) -> BatchedTrackingEnv:
-    """The BatchedTrackingEnv under VecNormalize / VecMonitor wrappers."""
-    while not isinstance(envs, BatchedTrackingEnv):
+def ray_callbacks(config: TrackerConfig) -> list[BaseCallback]:
+    if not config.ray:
+        return []
+    from hsn_sim.rl.ray_env import RestartCount
+
+    return [RestartCount()]
+
+
+def start_sampler(envs):
+    """The start sampler whose failure statistics checkpoints save: the BatchedTrackingEnv's under
+    VecNormalize / VecMonitor wrappers, or a Ray run's driver's (:class:`~hsn_sim.rl.ray_env.RayVecEnv`)."""
+    while hasattr(envs, "venv"):
         envs = envs.venv
-    return envs
+    return envs.batch.sampler if isinstance(envs, BatchedTrackingEnv) else envs.sampler
 
 
 class SamplingCheckpoint(CheckpointCallback):
@@ -396,7 +425,7 @@ class SamplingCheckpoint(CheckpointCallback):
 
     def _on_step(self) -> bool:
         if self.n_calls % self.save_freq == 0:
-            state = batch_env(self.training_env).batch.sampler.state()
+            state = start_sampler(self.training_env).state()
             path = Path(self.save_path) / f"{self.name_prefix}_sampling_{self.num_timesteps}_steps.npz"
             path.parent.mkdir(parents=True, exist_ok=True)
             np.savez(path, **state)
@@ -421,7 +450,7 @@ class ValidationCallback(BaseCallback):
         self.bank = ReferenceBank(library, task.physics.control_hz)
         n = len(self.bank)
         self.clips = np.linspace(0, n - 1, min(config.validation_clips, n)).round().astype(int).tolist()
-        self.every = max(config.eval_every // config.n_envs, 1)
+        self.every = max(config.eval_every // config.envs_total, 1)
         self.csv = run / "validation.csv"
         self.best = (-1.0, 0.0)
         self.wall_offset = 0.0
