@@ -46,6 +46,13 @@ from hsn_sim.envs.tracking.vec_env import BatchedTrackingEnv, spaces
 INSTALL = 'pip install -e ".[ray]"  (or: pip install "ray>=2.9")'
 MAX_RECOVERIES = 5  # tries to bring back one worker for one step before the run stops
 RESTART_SECONDS = 300  # the longest wait for Ray to start a dead worker again
+CHUNK_BYTES = 90_000  # observations return in pieces under Ray's 100 kB limit for objects sent inline
+
+
+def obs_chunks(n: int, obs_size: int) -> int:
+    """Pieces a worker's step returns its (n, obs_size) float32 observations in: small objects travel
+    inside Ray's reply, larger ones through the object store (about twice the cost per step)."""
+    return max(1, -(-n * obs_size * 4 // CHUNK_BYTES))
 
 
 def require_ray():
@@ -57,10 +64,11 @@ def require_ray():
     return ray
 
 
-def connect(address: str):
+def connect(address: str, **init_args):
     """Join the Ray cluster at ``address`` (``host:port`` of a ``ray start --head``), or start one on this
     machine for ``local``; an already initialised Ray is used as it is. Workers on a node where the
-    driver's hsn_sim source folder exists import that one (a checkout), others their installed hsn_sim."""
+    driver's hsn_sim source folder exists import that one (a checkout), others their installed hsn_sim.
+    ``init_args`` go to ``ray.init`` (e.g. ``num_cpus``, ``object_store_memory`` for a local one)."""
     ray = require_ray()
     if not ray.is_initialized():
         source = str(Path(hsn_sim.__file__).resolve().parent.parent)
@@ -70,6 +78,7 @@ def connect(address: str):
             runtime_env={"env_vars": {"PYTHONPATH": path}},
             include_dashboard=False,
             logging_level="WARNING",
+            **init_args,
         )
     return ray
 
@@ -121,9 +130,11 @@ class EnvWorker:
         return self.env.reset()
 
     def step(self, actions: np.ndarray) -> tuple:
+        """(rewards, dones, infos of the ended envs by index, episode ends), then the observations in
+        :func:`obs_chunks` pieces."""
         obs, rewards, dones, infos = self.env.step(actions)
         ended = {int(i): infos[i] for i in np.flatnonzero(dones)}
-        return obs, rewards, dones, ended, self.sampler.take()
+        return ((rewards, dones, ended, self.sampler.take()), *np.array_split(obs, obs_chunks(*obs.shape)))
 
     def snapshot(self, sampling: dict) -> dict:
         """Load the statistics of the rollout that starts, and return what restores this moment."""
@@ -199,6 +210,7 @@ class RayVecEnv(VecEnv):
         self.render_mode = None
         super().__init__(workers * n_envs, obs_space, act_space)
         self.restarts = 0
+        self._chunks = obs_chunks(n_envs, obs_space.shape[0])
         self._where = self.where()
         self._steps = 0  # steps since the last reset
         self._snapshots: list[dict | None] = [None] * workers
@@ -209,8 +221,15 @@ class RayVecEnv(VecEnv):
         return slice(w * self.n_per_worker, (w + 1) * self.n_per_worker)
 
     # --- calls with recovery ---
-    def _submit(self, w: int, calls: list[tuple]) -> list:
-        return [getattr(self.workers[w], name).remote(*args) for name, *args in calls]
+    def _submit(self, w: int, calls: list[tuple]) -> list[list]:
+        refs = []
+        for name, *args in calls:
+            method = getattr(self.workers[w], name)
+            if name == "step":
+                refs.append(method.options(num_returns=1 + self._chunks).remote(*args))
+            else:
+                refs.append([method.remote(*args)])
+        return refs
 
     def _run(self, calls_per_worker: list[list[tuple]]) -> list:
         """Each worker's calls, all submitted before any is awaited; returns each worker's last result.
@@ -228,7 +247,7 @@ class RayVecEnv(VecEnv):
                     self._restarted(w, error)
                     self.ray.get(self.workers[w].replay.remote(self._snapshots[w], self._calls[w]))
                     refs = self._submit(w, calls)
-                results = self.ray.get(refs)
+                results = [self.ray.get(r) for r in refs]
                 break
             except RayActorError as exc:
                 error = exc
@@ -236,10 +255,13 @@ class RayVecEnv(VecEnv):
             raise RuntimeError(f"Ray worker {w} failed {MAX_RECOVERIES + 1} times on the same step") from error
         for (name, *args), result in zip(calls, results, strict=True):
             if name == "snapshot":
-                self._snapshots[w], self._calls[w] = result, []
+                self._snapshots[w], self._calls[w] = result[0], []
             else:
                 self._calls[w].append((name, *args))
-        return results[-1]
+        if calls[-1][0] == "step":
+            (rewards, dones, ended, episodes), *obs = results[-1]
+            return np.concatenate(obs), rewards, dones, ended, episodes
+        return results[-1][0]
 
     def _restarted(self, w: int, error: Exception) -> None:
         """Wait until Ray has started worker w again; count and log the restart."""
