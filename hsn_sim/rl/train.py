@@ -24,7 +24,9 @@ new inputs get zero weights, so it acts exactly as before until training finds a
 and statistics from its own rollout (:func:`widened`). ``--controller-envs N`` makes N of the
 environments ``hsn_sim/ControlTrack-v0`` (the controller's own loop, :mod:`hsn_sim.envs.control`,
 with the memory bank of the dataset cache); the evaluation then runs there too.
-Training uses one torch thread (two stalled PPO's updates on a 2-core machine). Track-v0 runs a
+``ray`` (``--ray ADDRESS|local --ray-workers W``) collects the rollouts on a Ray cluster instead:
+W actors of ``n_envs`` environments each, one VecEnv of W x ``n_envs`` to the same learner
+(:mod:`hsn_sim.rl.ray_env`). Training uses one torch thread (two stalled PPO's updates on a 2-core machine). Track-v0 runs a
 DummyVecEnv: on a small CPU machine a SubprocVecEnv's pipe round trips cost more than they save.
 """
 
