@@ -35,9 +35,9 @@ def test_gymnasium_and_sb3_env_checkers_pass(library):
         warnings.simplefilter("always")
         check_env(make(library).unwrapped, skip_render_check=True)
         sb3_check_env(make(library), warn=True)
-    # Whitelist: gymnasium warns that the observation bounds are infinite; positions and velocities have no
-    # natural bound, and VecNormalize scales them.
-    allowed = ("maximum value is infinity", "minimum value is -infinity")
+    # Whitelist: gymnasium warns that the observation bounds are infinite (positions and velocities have no
+    # natural bound, and VecNormalize scales them) and that Track-v0 has a successor (Track-v1).
+    allowed = ("maximum value is infinity", "minimum value is -infinity", "Track-v0 is out of date")
     unexpected = [str(w.message) for w in caught if not any(a in str(w.message) for a in allowed)]
     assert unexpected == []
 
