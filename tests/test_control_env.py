@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from hsn_sim.controller import Controller
-from hsn_sim.envs.control import MIN_SCENARIO_SEED, ControllerLoopEnv
+from hsn_sim.controller.env import MIN_SCENARIO_SEED, ControllerLoopEnv
 from hsn_sim.envs.track import observation_size
 from hsn_sim.generator.hierarchical import HierarchicalGenerator
 from hsn_sim.generator.interp import InterpConfig, InterpModel, Interpolator

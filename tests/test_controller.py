@@ -146,11 +146,20 @@ def test_a_far_goal_is_planned_in_legs(generator):
 # --- rewinding a fall, with the shipped tracker and generator (they walk; the tests shove) ---
 @pytest.fixture(scope="module")
 def shipped(imported):
-    from hsn_sim.cli import CONTROLLER_POLICY, controller_generator
+    from hsn_sim.controller.setup import CONTROLLER_POLICY, controller_generator
     from hsn_sim.paths import policies_dir
     from hsn_sim.rl.policy import TrackerPolicy
 
     return controller_generator(imported[0]), TrackerPolicy.load(policies_dir() / CONTROLLER_POLICY)
+
+
+def walking_start(generator, goals, seed: int = 0):
+    """A start in stride (the first frames of a random walking window, facing the first goal): today's tracker
+    falls when it starts standing, and these tests are about rewinding falls they cause themselves."""
+    bank = generator.bank
+    walks = [i for i in range(len(bank)) if (bank.label(i, "content") or "").endswith("_walk")]
+    start = bank.motion(walks[int(np.random.default_rng(seed).integers(len(walks)))]).slice(0, 2)
+    return start.transformed(float(np.arctan2(goals[0][1], goals[0][0])))
 
 
 class Shove:
@@ -170,7 +179,7 @@ class Shove:
 def shoved(shipped, at: int, once: bool = False, goals=((3.0, 0.0), (5.0, 3.0))):
     generator, policy = shipped
     shove = Shove(policy, at, once)
-    c = Controller(generator, shove, goals=goals, seed=0)
+    c = Controller(generator, shove, goals=goals, seed=0, start=walking_start(generator, goals))
     shove.controller = c
     rewinds = []
     restore = c.restore
@@ -238,7 +247,8 @@ def test_a_fall_that_comes_back_is_rewound_further_then_kept(shipped):
 
 def test_pending_goals_follow_the_times_reached(shipped):
     generator, policy = shipped
-    c = Controller(generator, policy, goals=[[1.5, 0.0], [3.0, 0.0]], seed=0)
+    goals = [[1.5, 0.0], [3.0, 0.0]]
+    c = Controller(generator, policy, goals=goals, seed=0, start=walking_start(generator, goals))
     c.run(8.0)
     assert c.done
     for step in range(len(c.log.qpos)):
@@ -271,7 +281,7 @@ def test_the_viewer_shows_only_what_is_kept_and_keys_act_on_the_step_shown(shipp
     from hsn_sim.viz import demo
 
     generator, policy = shipped
-    c = Controller(generator, policy, goals=[[3.0, 0.0]], seed=0)
+    c = Controller(generator, policy, goals=[[3.0, 0.0]], seed=0, start=walking_start(generator, [[3.0, 0.0]]))
     shown = []  # (qpos on screen, goals then) at every frame drawn
 
     class StandIn:

@@ -1,5 +1,5 @@
 """Gymnasium environments: ``hsn_sim/Track-v1`` (:mod:`hsn_sim.envs.tracking`), its predecessor
-``hsn_sim/Track-v0`` (:mod:`hsn_sim.envs.track`) and ``hsn_sim/ControlTrack-v0`` (:mod:`hsn_sim.envs.control`)."""
+``hsn_sim/Track-v0`` (:mod:`hsn_sim.envs.track`) and ``hsn_sim/ControlTrack-v0`` (:mod:`hsn_sim.controller.env`)."""
 
 import gymnasium
 
@@ -16,4 +16,4 @@ if "hsn_sim/Track-v0" not in gymnasium.registry:
     )
 
 if "hsn_sim/ControlTrack-v0" not in gymnasium.registry:  # episodes end with the scenario's own time limit
-    gymnasium.register(id="hsn_sim/ControlTrack-v0", entry_point="hsn_sim.envs.control:ControllerLoopEnv")
+    gymnasium.register(id="hsn_sim/ControlTrack-v0", entry_point="hsn_sim.controller.env:ControllerLoopEnv")

@@ -64,7 +64,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from hsn_sim.envs.library import MotionLibrary, body_velocities
+from hsn_sim.envs.library import Clip, MotionLibrary, body_velocities
 from hsn_sim.sim.model import load_humanoid
 
 OBS_LAYOUT_VERSION = 1
@@ -267,6 +267,17 @@ class TrackingEnv(gym.Env):
         if self.render_mode == "human":
             self.render()
         return self._observation(), reward, terminated, truncated, info
+
+    def set_reference(self, clip: Clip, dropped: int = 0) -> None:
+        """Track ``clip`` from now on in place of the episode's clip: a reference that changes while it is
+        tracked (the controller's, which grows ahead, is cut for new goals and drops old frames). ``dropped``:
+        frames cut from its front since the last call; the frame tracked moves back by as many."""
+        if abs(clip.fps - CONTROL_HZ) > 1e-6:
+            raise ValueError(f"clip {clip.name!r} runs at {clip.fps} fps; the environment acts at {CONTROL_HZ} Hz")
+        if not 0 <= dropped <= self.frame:
+            raise ValueError(f"dropped {dropped} frames: give 0 to the frame tracked ({self.frame})")
+        self.library.clips[self.clip_index] = clip
+        self.frame -= dropped
 
     # --- state ---
     def save_state(self) -> EnvState:

@@ -300,3 +300,24 @@ def packaged_bank(length: int = 120, stride: int = 10, contents=None) -> MemoryB
 
     ds = Dataset.from_motions(packaged_motions(contents or tuple(PACKAGED_CLIPS)), group="pybullet")
     return MemoryBank.from_dataset(ds, split=None, length=length, stride=stride)
+
+
+def cache_bank(cache, split: str | None = "train", contents=None, exclude_styles=()) -> MemoryBank:
+    """The windows of the imported data's ``split`` in ``cache`` (``contents``, ``exclude_styles``: see
+    :meth:`MemoryBank.from_dataset`), or, with nothing imported, the packaged clips (those of ``contents``)."""
+    import time
+
+    from hsn_sim.data.dataset import list_imports
+    from hsn_sim.data.packaged import PACKAGED_CLIPS
+    from hsn_sim.progress import notice
+
+    began = time.perf_counter()
+    if list_imports(cache):
+        notice(f"building the memory bank from {cache} ...")
+        selection = {"contents": list(contents), "exclude_styles": tuple(exclude_styles)} if contents else {}
+        bank = MemoryBank.from_dataset(Dataset.load(cache), split, **selection)
+    else:
+        notice(f"no imported dataset in {cache}: the memory bank is the DeepMimic clips of the pybullet package ...")
+        bank = packaged_bank(contents=tuple(c for c in contents if c in PACKAGED_CLIPS) if contents else None)
+    notice(f"memory bank: {len(bank)} windows ({time.perf_counter() - began:.1f} s)")
+    return bank

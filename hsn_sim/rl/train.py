@@ -22,7 +22,7 @@ learning-rate schedule (progress = steps / total steps) and its normalisation st
 (fine-tuning); a policy trained without ``far_frames`` may start a run that observes them: the
 new inputs get zero weights, so it acts exactly as before until training finds a use for them,
 and statistics from its own rollout (:func:`widened`). ``--controller-envs N`` makes N of the
-environments ``hsn_sim/ControlTrack-v0`` (the controller's own loop, :mod:`hsn_sim.envs.control`,
+environments ``hsn_sim/ControlTrack-v0`` (the controller's own loop, :mod:`hsn_sim.controller.env`,
 with the memory bank of the dataset cache); the evaluation then runs there too.
 Training uses one torch thread (two stalled PPO's updates on a 2-core machine). Track-v0 runs a
 DummyVecEnv: on a small CPU machine a SubprocVecEnv's pipe round trips cost more than they save.
@@ -163,7 +163,7 @@ def make_controller_env(generator, config: TrackerConfig, seed: int):
 
 def controller_generator(config: TrackerConfig):
     """The controller's generator, on the run's dataset cache, shared by the loop environments."""
-    from hsn_sim.cli import controller_generator as generator_on
+    from hsn_sim.controller.setup import controller_generator as generator_on
     from hsn_sim.paths import cache_dir
 
     return generator_on(Path(config.controller_cache) if config.controller_cache else cache_dir())

@@ -1,7 +1,7 @@
 """``hsn_sim/ControlTrack-v0``: Track-v0 inside the controller's loop.
 
 Each episode is a random scenario of :meth:`hsn_sim.controller.Controller.scenario` (3-5 goals,
-2-6 m apart, turns up to 90 degrees), and the reference the policy tracks is the controller's
+2-6 m apart, turns up to 90 degrees, from standing), and the reference the policy tracks is the controller's
 live buffer: planned by the hierarchical generator while the character walks, with the
 transitions between memory-bank windows, the replanning and the recentring exactly as the
 controller makes them. Here a tracker can learn what tracking whole clips never shows it: the
@@ -21,7 +21,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from hsn_sim.controller import Controller
+from hsn_sim.controller.loop import Controller
 from hsn_sim.envs.track import CONTROL_HZ, check_far_frames, observation_size
 from hsn_sim.generator.hierarchical import HierarchicalGenerator
 

@@ -1,0 +1,256 @@
+"""The real-time character controller: goals in, a simulated humanoid walking there.
+
+Each 30 Hz step the controller keeps the reference buffer (:mod:`~hsn_sim.controller.buffer`) ahead
+of the playhead: when less than ``lookahead`` seconds of reference are left, the planner
+(:mod:`~hsn_sim.controller.planner`) plans towards the next goal of the queue
+(:mod:`~hsn_sim.controller.goals`), or into standing when none is left. It then asks the policy for
+an action on the tracker's observation and advances the physics by one control step through
+:class:`hsn_sim.envs.track.TrackingEnv`, which reads the buffer through its one ``set_reference``.
+
+New goals may arrive at any time (:meth:`Controller.set_goals`, :meth:`Controller.add_goal`): the
+buffer is cut a few frames after the playhead (the frames the policy already looks at stay) and
+replanned from there, so the reference stays continuous.
+
+A fall is undone by the rewinder (:mod:`~hsn_sim.controller.rewinder`). Whoever shows the motion live
+shows it ``history_seconds`` behind the simulation (:mod:`hsn_sim.viz.demo`), so that what it shows
+is never taken back; what the log and the summary hold is the motion kept. A fall kept is counted;
+with ``reset_on_fall`` the character is put back onto the reference and continues. Without a policy
+of its own (training in the loop, :mod:`hsn_sim.controller.env`) the controller does not rewind:
+there the falls are what the policy learns from.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from hsn_sim.controller.buffer import ReferenceBuffer
+from hsn_sim.controller.config import ControllerConfig
+from hsn_sim.controller.goals import GoalQueue, scenario_goals, scenario_time_limit
+from hsn_sim.controller.log import ControllerLog, fixed_mmap_threshold
+from hsn_sim.controller.planner import Planner
+from hsn_sim.controller.rewinder import Rewinder
+from hsn_sim.envs.library import MotionLibrary
+from hsn_sim.envs.track import CONTROL_HZ, TrackingEnv
+from hsn_sim.generator.hierarchical import HierarchicalGenerator
+from hsn_sim.motion import Motion, facing_directions
+from hsn_sim.sim.model import load_humanoid
+
+TRIM_FRAMES = 900  # the reference buffer drops frames behind the rewind history 30 s at a time (one copy per 30 s)
+
+
+class Controller:
+    """``policy``: the tracker (``act(obs)``, ``future_frames`` and ``far_frames``), or None when the caller
+    passes each step's action to :meth:`step` (training in the controller's loop). ``start``: a Motion whose
+    last two frames the reference starts from (default: standing at the origin, facing the first goal)."""
+
+    def __init__(
+        self,
+        generator: HierarchicalGenerator,
+        policy,
+        goals=(),
+        style=None,
+        seed: int = 0,
+        start: Motion | None = None,
+        duration: float | None = None,
+        config: ControllerConfig | None = None,
+        future_frames: int | None = None,
+        far_frames: tuple[int, ...] = (),
+        goal_feed: Callable[[np.ndarray, float], np.ndarray] | None = None,
+    ):
+        fixed_mmap_threshold()
+        if duration is not None and not (np.isfinite(duration) and duration > 0):
+            raise ValueError(f"duration {duration} s: give a positive number of seconds")
+        self.policy, self.seed, self.duration = policy, seed, duration
+        self.config = cfg = config or ControllerConfig()
+        self.future_frames = policy.future_frames if policy is not None else (future_frames or 2)
+        far_frames = tuple(policy.far_frames) if policy is not None else tuple(far_frames)
+        self.horizon = max((self.future_frames, *far_frames))  # the farthest reference frame the policy observes
+        self.rewinding = policy is not None and cfg.rewind_seconds > 0
+        self.rewinder = Rewinder(cfg.rewind_seconds, cfg.rewind_growth, cfg.rewind_tries, cfg.history_seconds)
+        self.humanoid = load_humanoid()
+        self.planner = Planner(generator, style, seed, self.humanoid)
+        first = np.asarray(goals, dtype=float).reshape(-1, 2)[:1]
+        positions = start.positions[-2:] if start is not None else self.planner.start_pose(first[0] if len(first) else None)
+        fx, fy = facing_directions(positions[-1:])[0]
+        self.queue = GoalQueue(positions[-1, 0, :2], goals, duration, float(np.arctan2(fy, fx)), goal_feed)
+        self.buffer = ReferenceBuffer(positions, self.humanoid, cfg.refine_ik)
+        self.log = ControllerLog()
+        self.ended = "time_out"  # why the last run ended (see the summary)
+        self.env = TrackingEnv(
+            MotionLibrary([self.buffer.clip]),
+            future_frames=self.future_frames,
+            far_frames=far_frames,
+            termination_distance=np.inf,
+            failure_weighted=False,
+        )
+        self.env.steps_after_termination = True  # a fall kept stays on screen, or is reset onto the reference
+        self.buffer.attach(self.env)
+        self.frame = 0
+        _ = generator.bank.entry_features, generator.bank.root_tracks  # built once, before planning is timed
+        self._fill()
+        self.obs, _ = self.env.reset(seed=seed, options={"clip": 0, "frame": 0})
+
+    @classmethod
+    def scenario(cls, generator: HierarchicalGenerator, policy, seed: int, **kwargs) -> Controller:
+        """Random scenario ``seed`` (:func:`scenario_goals`) from the start this seed gives, with its time
+        limit as the duration."""
+        start = cls(generator, policy, seed=seed, **kwargs).buffer.positions[-1]
+        fx, fy = facing_directions(start[None])[0]
+        goals = scenario_goals(start[0, :2], float(np.arctan2(fy, fx)), seed)
+        return cls(generator, policy, goals=goals, seed=seed, duration=scenario_time_limit(start[0, :2], goals), **kwargs)
+
+    # --- what the parts hold ---
+    goals = property(lambda self: self.queue.points)
+    reached = property(lambda self: self.queue.reached)
+    planned_goals = property(lambda self: self.queue.planned)
+    positions = property(lambda self: self.buffer.positions)
+    clip = property(lambda self: self.buffer.clip)
+    history = property(lambda self: self.rewinder.history)
+    done = property(lambda self: self.queue.done)
+
+    @property
+    def settled_steps(self) -> int:
+        """Steps of the log no rewind can take back any more."""
+        return len(self.log.qpos) - len(self.rewinder)
+
+    def reference_at(self, step: int) -> np.ndarray:
+        """(bodies, 3) reference body positions the character tracked at log step ``step`` (a step more than a
+        second older than the rewind history: its frames were dropped)."""
+        return self.buffer.clip.body_pos[self.buffer.index(int(self.log.reference_frame[step]))]
+
+    def pending_goals_at(self, step: int) -> list[np.ndarray]:
+        """The goals not reached yet after log step ``step``."""
+        return self.queue.pending_at((step + 1) / CONTROL_HZ)
+
+    # --- goals ---
+    def set_goals(self, goals) -> None:
+        """Replace the goals that are not reached yet; the reference is replanned from just ahead of the playhead."""
+        self.queue.replace_pending(self.env.data.qpos[:2].copy(), goals)
+        self.rewinder.clear()  # the steps before are kept: a rewind would bring the old goals back
+        self._replan()
+
+    def add_goal(self, xy) -> None:
+        pending = self.queue.pending()
+        xy = np.asarray(xy, dtype=float)[None]
+        self.set_goals(np.vstack([*pending, xy]) if pending else xy)
+
+    def _replan(self) -> None:
+        """Cut the buffer a few frames after the playhead (the frames the policy looks at stay) and plan
+        from there towards the goals not reached yet."""
+        self.queue.planned = sum(t is not None for t in self.queue.reached)  # reached in order
+        self.buffer.truncate(self.frame + self.horizon + self.config.keep_after_replan)
+        self._fill()
+
+    def _fill(self) -> None:
+        need = self.frame + self.horizon + int(self.config.lookahead * CONTROL_HZ)
+        self.planner.fill(self.buffer, self.queue, need, self.config.hold_frames, self.log.plan_seconds)
+
+    # --- rewinding ---
+    def restore(self, steps_back: int) -> None:
+        """Put the controller back exactly as it was ``steps_back`` steps ago (:meth:`Rewinder.restore`)."""
+        self.rewinder.restore(self, steps_back)
+
+    def _undo_fall(self) -> bool:
+        """Rewind past the fall just made and replan with another seed; False when the fall is to be kept."""
+        back = self.rewinder.steps_for_fall(len(self.log.qpos))
+        if not back:
+            return False
+        self.restore(back)
+        self.log.rewinds += 1
+        self.planner.rng = np.random.default_rng([self.seed, self.log.rewinds])  # another plan than the one that fell
+        self._replan()
+        return True
+
+    def reset_onto_reference(self) -> None:
+        """Put the character onto the reference at the playhead (after a fall, or from the viewer)."""
+        self.rewinder.clear()  # a rewind past a reset would undo it
+        self.obs, _ = self.env.reset(options={"clip": 0, "frame": min(self.frame, len(self.buffer) - 2)})
+
+    def _trim(self) -> None:
+        """Drop the frames more than a second behind the oldest step the rewinder may return to (what a live
+        display still shows lies within that second), once there are TRIM_FRAMES of them."""
+        cut = self.rewinder.oldest_frame(self.frame) - self.rewinder.span - CONTROL_HZ
+        if cut >= TRIM_FRAMES:
+            self.buffer.drop_front(cut)  # the environment's frame moves back with it
+            self.frame -= cut
+            self.rewinder.drop_front(cut)
+
+    # --- stepping ---
+    def step(self, action: np.ndarray | None = None) -> dict:
+        """One 30 Hz step, with the policy's action or the given one; returns whether the character fell
+        (a fall undone is reported as ``rewound`` instead), the tracking reward and the environment's info."""
+        if self.queue.feed is not None:
+            self.queue.keep_fed(self.buffer.positions[-1, 0, :2], self.add_goal)
+        if self.rewinding:
+            self.rewinder.capture(self)
+        self._fill()
+        if self.frame + self.horizon >= len(self.buffer):
+            if self.queue.planned < len(self.queue):
+                self.log.underruns += 1  # planning did not keep up
+            self.buffer.hold(self.config.hold_frames)
+        if action is None:
+            if self.policy is None:
+                raise ValueError("this controller has no policy: pass each step's action")
+            action = self.policy.act(self.obs)
+        self.obs, reward, terminated, _, info = self.env.step(action)
+        self.frame = self.env.frame
+        qpos = self.env.data.qpos.copy()
+        shift = self.buffer.recentre(qpos, self.frame, self.config.recentre_rate, self.config.recentre_dead_zone)
+        if self.rewinding:
+            self.rewinder.history[-1].shift = shift
+        self.log.record(qpos, self.frame + self.buffer.trimmed, info)
+        fell = info.get("fell", False) or "physics_error" in info
+        t = len(self.log.qpos) / CONTROL_HZ
+        self.queue.measure(qpos[:2], t, self.config.goal_radius)
+        rewound = fell and self.rewinding and self._undo_fall()
+        if fell and not rewound:
+            self.log.falls += 1
+            if self.config.reset_on_fall:
+                self.reset_onto_reference()
+        self._trim()
+        return {"fell": fell and not rewound, "rewound": rewound, "terminated": terminated, "time": t, "reward": reward, "info": info}
+
+    def run(
+        self,
+        duration: float | None = None,
+        stop_when_done: bool = True,
+        stop_on_fall: bool = True,
+        on_step: Callable[[Controller], None] | None = None,
+        show_progress: bool = False,
+        hold: float = 0.0,
+    ) -> dict:
+        """Step until the log holds the duration, or a fall is kept without reset, or (``stop_when_done``) every
+        goal has been reached ``hold`` seconds ago, standing (this may go past the duration); returns the
+        summary, whose ``ended`` says which. ``on_step`` runs after each step (a video writer); its time is not
+        the controller's."""
+        from hsn_sim.progress import progress
+
+        duration = duration or self.duration or 60.0
+        if not (np.isfinite(duration) and duration > 0 and np.isfinite(hold) and hold >= 0):
+            raise ValueError(f"duration {duration} s, hold {hold} s: give a positive duration and a hold of 0 or more")
+        total, began, outside = int(round(duration * CONTROL_HZ)), time.perf_counter(), 0.0
+        self.ended = "time_out"
+        with progress(total=total, desc="simulating", unit=" steps", disable=not show_progress, leave=False) as bar:
+            while True:
+                n = len(self.log.qpos)  # rewinds take steps back
+                if stop_when_done and self.done and n >= round((self.queue.last_reached + hold) * CONTROL_HZ):
+                    self.ended = "all_goals_reached"
+                    break
+                if n >= total and not (stop_when_done and self.done):
+                    break
+                result = self.step()
+                bar.update(min(len(self.log.qpos), total) - bar.n)
+                if on_step is not None:
+                    tick = time.perf_counter()
+                    on_step(self)
+                    outside += time.perf_counter() - tick
+                if result["fell"] and stop_on_fall and not self.config.reset_on_fall:
+                    self.ended = "fall_kept"
+                    break
+        return self.summary(time.perf_counter() - began - outside)
+
+    def summary(self, wall_seconds: float) -> dict:
+        return self.log.summary(self.queue.report(), self.done, self.ended, wall_seconds)

@@ -1,0 +1,101 @@
+"""The planner: what the reference does next, appended to the buffer.
+
+While goals are left to plan, the hierarchical generator plans from the buffer's end (its last two
+frames; from rest, its last pose) towards the next goal, and the plan is appended (its first frame
+is the state it started from, so it is dropped); a goal farther than ``PLAN_REACH`` is planned
+towards in legs of that length, so that no plan takes longer than a few windows' worth of
+generation and IK. Once no goal is left to plan (after the last goal), the plan stops: the
+interpolator makes the transition from the walk into the humanoid's standing pose (the model's
+``stand`` keyframe, turned the way the walk faces and put where a steady stop from the walk's
+speed ends), and the pose is then held. A character without goals (before the first) stands. A
+new goal starts walking from standing (the generator's start from one pose).
+"""
+
+from __future__ import annotations
+
+import time
+
+import mujoco
+import numpy as np
+
+from hsn_sim.controller.buffer import ReferenceBuffer
+from hsn_sim.controller.goals import GoalQueue
+from hsn_sim.envs.track import CONTROL_HZ
+from hsn_sim.generator.footlock import lock_feet
+from hsn_sim.generator.hierarchical import HierarchicalGenerator
+from hsn_sim.motion import Motion, facing_directions, rotation_z
+from hsn_sim.sim.model import Humanoid
+
+PLAN_REACH = 6.0  # m: a farther goal is planned towards in legs of this length (bounds a plan's latency)
+
+
+def standing_pose(humanoid: Humanoid) -> np.ndarray:
+    """(21, 3) joint positions of the model's ``stand`` keyframe: at the origin, facing +X, feet on the floor."""
+    data = mujoco.MjData(humanoid.model)
+    data.qpos[:] = humanoid.model.key("stand").qpos
+    mujoco.mj_kinematics(humanoid.model, data)
+    pose = data.xpos[humanoid.body_ids].copy()
+    fx, fy = facing_directions(pose[None])[0]
+    pose = pose @ rotation_z(-float(np.arctan2(fy, fx))).T
+    pose[:, :2] -= pose[0, :2]
+    return pose
+
+
+def placed(pose: np.ndarray, xy: np.ndarray, heading: float) -> np.ndarray:
+    """A pose made by :func:`standing_pose`, turned to ``heading`` (radians) with its pelvis over ``xy``."""
+    out = pose @ rotation_z(heading).T
+    out[:, :2] += xy
+    return out
+
+
+class Planner:
+    def __init__(self, generator: HierarchicalGenerator, style, seed: int, humanoid: Humanoid):
+        self.generator = generator
+        self.style = style
+        self.rng = np.random.default_rng(seed)
+        self.standing = standing_pose(humanoid)
+
+    def start_pose(self, facing_xy: np.ndarray | None) -> np.ndarray:
+        """(2, 21, 3): standing at the origin, facing ``facing_xy`` (a ground point; None: +X)."""
+        heading = 0.0
+        if facing_xy is not None and np.all(np.isfinite(facing_xy)) and np.linalg.norm(facing_xy) > 1e-6:
+            heading = float(np.arctan2(facing_xy[1], facing_xy[0]))
+        return np.repeat(placed(self.standing, np.zeros(2), heading)[None], 2, axis=0)
+
+    def fill(self, buffer: ReferenceBuffer, goals: GoalQueue, need: int, hold_frames: int, plan_seconds: list) -> None:
+        """Plan until the buffer holds ``need`` frames or no goal is left to plan; after the plan that reaches
+        the last goal, the stop (:meth:`stop`) and ``hold_frames`` of standing."""
+        while len(buffer) < need and goals.planned < len(goals):
+            began = time.perf_counter()
+            goal = goals.points[goals.planned]
+            here = buffer.positions[-1, 0, :2]
+            length = float(np.linalg.norm(goal - here))
+            last_leg = length <= PLAN_REACH
+            plan = self.generator.generate(
+                start=buffer.positions[-1] if buffer.at_rest else Motion(buffer.positions[-2:], CONTROL_HZ),
+                goals=[goal if last_leg else here + (goal - here) * (PLAN_REACH / length)],
+                style=self.style,
+                seed=int(self.rng.integers(2**31)),
+            )
+            buffer.append(plan.positions[1:])  # its first frame is the state it started from
+            goals.planned += last_leg
+            if goals.planned == len(goals):
+                buffer.append(self.stop(buffer.positions[-2:]))
+                buffer.hold(hold_frames)
+            plan_seconds.append(time.perf_counter() - began)
+
+    def stop(self, before: np.ndarray) -> np.ndarray:
+        """The frames from the motion ending in ``before`` (its last two frames) into standing: the
+        interpolator's transition, planted feet held, then the standing pose itself. The pose faces the
+        way the motion ends facing, its pelvis a steady stop's distance on along the pelvis's path (half
+        the speed times the transition's span)."""
+        velocity = (before[-1, 0, :2] - before[-2, 0, :2]) * CONTROL_HZ
+        span = (self.generator.interp.frames - 1) / CONTROL_HZ  # a transition's N frames span N - 1 intervals
+        fx, fy = facing_directions(before[-1:])[0]
+        pose = placed(self.standing, before[-1, 0, :2] + 0.5 * velocity * span, float(np.arctan2(fy, fx)))
+        inner = self.generator.interp.transition(before, np.repeat(pose[None], 2, axis=0))
+        frames = np.concatenate([before[-1:], inner, pose[None]])
+        if self.generator.foot_locking:
+            editable = np.r_[False, np.ones(len(inner), bool), False]
+            frames = lock_feet(frames, editable)
+        return frames[1:]

@@ -1,0 +1,50 @@
+"""The controller's set-up: its memory bank, generator and tracker, shared by ``hsn-sim demo``, training
+in the controller's loop (:mod:`hsn_sim.rl.train`), the scripts and the tests."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+CONTROLLER_INTERP = "interp10"  # short transitions: a tracker stalls in the 40-frame ones (they glide instead of stepping)
+CONTROLLER_POLICY = "tracker_controller"  # the tracker trained on in the controller's own loop
+
+# Walking styles left out of the controller's memory bank by default (style label prefixes): today's tracker
+# falls far more often after a transition into them. Over 719 transitions of seeds 100-179, windows of
+# Bandai-Namco dataset 1's acted walks threw it at 32 % of theirs, dataset 2's "active" at 16 %, dataset 2's
+# other styles at 0-10 %; without these, 74 % and 72 % of the scenarios of seeds 100-259 and 260-419 complete
+# (with them 64 % and 66 %; see the controller tracker's model card). A setting: pass ``excluded_styles=()``
+# (``--exclude-styles ''``) for every style; the default stays until a tracker walks in all of them.
+CONTROLLER_EXCLUDED_STYLES = ("dataset-1_", "dataset-2_active")
+
+
+def demo_bank(cache: Path, excluded_styles: tuple[str, ...] = CONTROLLER_EXCLUDED_STYLES):
+    """The controller's memory bank: the walks of the cache's training split without ``excluded_styles``
+    (style label prefixes), or, with nothing imported, the packaged walk."""
+    from hsn_sim.data.dataset import WALKS
+    from hsn_sim.generator.search import cache_bank
+
+    return cache_bank(cache, "train", contents=WALKS, exclude_styles=excluded_styles)
+
+
+def controller_generator(cache: Path, style_model=None, excluded_styles: tuple[str, ...] = CONTROLLER_EXCLUDED_STYLES):
+    """The controller's generator: :func:`demo_bank` and the short-transition interpolator."""
+    from hsn_sim.generator.hierarchical import HierarchicalGenerator
+    from hsn_sim.generator.interp import default_interp_model
+
+    return HierarchicalGenerator(demo_bank(cache, excluded_styles), default_interp_model(CONTROLLER_INTERP), style_model)
+
+
+def controller_policy(spec: str | None = None):
+    """The tracker: a policy folder or packaged name (default: CONTROLLER_POLICY), or 'zero' (PD on the reference)."""
+    from hsn_sim.controller.config import ZeroPolicy
+    from hsn_sim.paths import packaged_or_path
+    from hsn_sim.rl.policy import TrackerPolicy
+
+    if spec == "zero":
+        return ZeroPolicy()
+    return TrackerPolicy.load(packaged_or_path(spec or CONTROLLER_POLICY))
+
+
+def excluded_styles_arg(text: str) -> tuple[str, ...]:
+    """``--exclude-styles``: comma-separated style label prefixes; '' for none."""
+    return tuple(t.strip() for t in text.split(",") if t.strip())
