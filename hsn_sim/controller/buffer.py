@@ -26,6 +26,7 @@ from hsn_sim.sim.model import Humanoid
 from hsn_sim.sim.reference import ReferenceTrajectory
 
 IK_CONTEXT = 2  # buffered frames the IK of appended frames starts from
+TRIM_FRAMES = 900  # frames are dropped from the front 30 s at a time (one copy per 30 s)
 
 
 class ReferenceTarget(Protocol):
@@ -91,6 +92,15 @@ class ReferenceBuffer:
         c = self.clip
         self.trimmed += cut
         self._set_clip(Clip(name=c.name, **{f: getattr(c, f)[cut:].copy() for f in CLIP_FIELDS}, fps=c.fps), dropped=cut)
+
+    def drop_behind(self, oldest: int) -> int:
+        """Drop the frames more than a second before frame ``oldest`` (the oldest a rewind or a live display
+        behind the simulation may return to), once there are TRIM_FRAMES of them; returns how many."""
+        cut = oldest - CONTROL_HZ
+        if cut < TRIM_FRAMES:
+            return 0
+        self.drop_front(cut)
+        return cut
 
     def shift_from(self, first: int, sx: float, sy: float) -> None:
         """Move the frames from ``first`` on horizontally (the clip in place: the environment reads the same arrays)."""

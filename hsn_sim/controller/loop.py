@@ -1,27 +1,19 @@
 """The real-time character controller: goals in, a simulated humanoid walking there.
 
-Each 30 Hz step the controller keeps the reference buffer (:mod:`~hsn_sim.controller.buffer`) ahead
-of the playhead: when less than ``lookahead`` seconds of reference are left, the planner
-(:mod:`~hsn_sim.controller.planner`) plans towards the next goal of the queue
-(:mod:`~hsn_sim.controller.goals`), or into standing when none is left. It then asks the policy for
-an action on the tracker's observation and advances the physics by one control step through
-:class:`hsn_sim.envs.track.TrackingEnv`, which reads the buffer through its one ``set_reference``.
-
-New goals may arrive at any time (:meth:`Controller.set_goals`, :meth:`Controller.add_goal`): the
-buffer is cut a few frames after the playhead (the frames the policy already looks at stay) and
-replanned from there, so the reference stays continuous.
-
-A fall is undone by the rewinder (:mod:`~hsn_sim.controller.rewinder`). Whoever shows the motion live
-shows it ``history_seconds`` behind the simulation (:mod:`hsn_sim.viz.demo`), so that what it shows
-is never taken back; what the log and the summary hold is the motion kept. A fall kept is counted;
-with ``reset_on_fall`` the character is put back onto the reference and continues. Without a policy
-of its own (training in the loop, :mod:`hsn_sim.controller.env`) the controller does not rewind:
-there the falls are what the policy learns from.
+Each 30 Hz step the controller keeps the reference buffer (:mod:`~hsn_sim.controller.buffer`)
+``lookahead`` seconds ahead of the playhead with the planner's plans (:mod:`~hsn_sim.controller.planner`:
+towards the next goal of the queue, :mod:`~hsn_sim.controller.goals`, or into standing when none is
+left), asks the policy for an action on the tracker's observation and advances the physics by one
+control step through :class:`hsn_sim.envs.track.TrackingEnv`, which reads the buffer through its one
+``set_reference``. New goals may arrive at any time (:meth:`Controller.set_goals`): the buffer is cut a
+few frames after the playhead (the frames the policy already looks at stay) and replanned from there.
+A fall is undone by the rewinder (:mod:`~hsn_sim.controller.rewinder`) when the controller has a
+policy of its own; in training (:mod:`hsn_sim.controller.env`) the falls are what the policy learns
+from. A fall kept is counted; with ``reset_on_fall`` the character is put back onto the reference.
 """
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 
 import numpy as np
@@ -32,13 +24,12 @@ from hsn_sim.controller.goals import GoalQueue, scenario_goals, scenario_time_li
 from hsn_sim.controller.log import ControllerLog, fixed_mmap_threshold
 from hsn_sim.controller.planner import Planner
 from hsn_sim.controller.rewinder import Rewinder
+from hsn_sim.controller.run import run
 from hsn_sim.envs.library import MotionLibrary
 from hsn_sim.envs.track import CONTROL_HZ, TrackingEnv
 from hsn_sim.generator.hierarchical import HierarchicalGenerator
 from hsn_sim.motion import Motion, facing_directions
 from hsn_sim.sim.model import load_humanoid
-
-TRIM_FRAMES = 900  # the reference buffer drops frames behind the rewind history 30 s at a time (one copy per 30 s)
 
 
 class Controller:
@@ -72,8 +63,7 @@ class Controller:
         self.rewinder = Rewinder(cfg.rewind_seconds, cfg.rewind_growth, cfg.rewind_tries, cfg.history_seconds)
         self.humanoid = load_humanoid()
         self.planner = Planner(generator, style, seed, self.humanoid)
-        first = np.asarray(goals, dtype=float).reshape(-1, 2)[:1]
-        positions = start.positions[-2:] if start is not None else self.planner.start_pose(first[0] if len(first) else None)
+        positions = start.positions[-2:] if start is not None else self.planner.start_pose(goals)
         fx, fy = facing_directions(positions[-1:])[0]
         self.queue = GoalQueue(positions[-1, 0, :2], goals, duration, float(np.arctan2(fy, fx)), goal_feed)
         self.buffer = ReferenceBuffer(positions, self.humanoid, cfg.refine_ik)
@@ -130,14 +120,14 @@ class Controller:
         """Replace the goals that are not reached yet; the reference is replanned from just ahead of the playhead."""
         self.queue.replace_pending(self.env.data.qpos[:2].copy(), goals)
         self.rewinder.clear()  # the steps before are kept: a rewind would bring the old goals back
-        self._replan()
+        self.replan()
 
     def add_goal(self, xy) -> None:
         pending = self.queue.pending()
         xy = np.asarray(xy, dtype=float)[None]
         self.set_goals(np.vstack([*pending, xy]) if pending else xy)
 
-    def _replan(self) -> None:
+    def replan(self) -> None:
         """Cut the buffer a few frames after the playhead (the frames the policy looks at stay) and plan
         from there towards the goals not reached yet."""
         self.queue.planned = sum(t is not None for t in self.queue.reached)  # reached in order
@@ -153,28 +143,15 @@ class Controller:
         """Put the controller back exactly as it was ``steps_back`` steps ago (:meth:`Rewinder.restore`)."""
         self.rewinder.restore(self, steps_back)
 
-    def _undo_fall(self) -> bool:
-        """Rewind past the fall just made and replan with another seed; False when the fall is to be kept."""
-        back = self.rewinder.steps_for_fall(len(self.log.qpos))
-        if not back:
-            return False
-        self.restore(back)
-        self.log.rewinds += 1
-        self.planner.rng = np.random.default_rng([self.seed, self.log.rewinds])  # another plan than the one that fell
-        self._replan()
-        return True
-
     def reset_onto_reference(self) -> None:
         """Put the character onto the reference at the playhead (after a fall, or from the viewer)."""
         self.rewinder.clear()  # a rewind past a reset would undo it
         self.obs, _ = self.env.reset(options={"clip": 0, "frame": min(self.frame, len(self.buffer) - 2)})
 
     def _trim(self) -> None:
-        """Drop the frames more than a second behind the oldest step the rewinder may return to (what a live
-        display still shows lies within that second), once there are TRIM_FRAMES of them."""
-        cut = self.rewinder.oldest_frame(self.frame) - self.rewinder.span - CONTROL_HZ
-        if cut >= TRIM_FRAMES:
-            self.buffer.drop_front(cut)  # the environment's frame moves back with it
+        """Drop the reference no rewind and no live display can return to (:meth:`ReferenceBuffer.drop_behind`)."""
+        cut = self.buffer.drop_behind(self.rewinder.oldest_frame(self.frame) - self.rewinder.span)
+        if cut:  # the environment's frame moved back with it
             self.frame -= cut
             self.rewinder.drop_front(cut)
 
@@ -205,52 +182,18 @@ class Controller:
         fell = info.get("fell", False) or "physics_error" in info
         t = len(self.log.qpos) / CONTROL_HZ
         self.queue.measure(qpos[:2], t, self.config.goal_radius)
-        rewound = fell and self.rewinding and self._undo_fall()
-        if fell and not rewound:
+        rewound = fell and self.rewinding and self.rewinder.undo_fall(self)
+        kept = fell and not rewound
+        if kept:
             self.log.falls += 1
             if self.config.reset_on_fall:
                 self.reset_onto_reference()
         self._trim()
-        return {"fell": fell and not rewound, "rewound": rewound, "terminated": terminated, "time": t, "reward": reward, "info": info}
+        return dict(fell=kept, rewound=rewound, terminated=terminated, time=t, reward=reward, info=info)
 
-    def run(
-        self,
-        duration: float | None = None,
-        stop_when_done: bool = True,
-        stop_on_fall: bool = True,
-        on_step: Callable[[Controller], None] | None = None,
-        show_progress: bool = False,
-        hold: float = 0.0,
-    ) -> dict:
-        """Step until the log holds the duration, or a fall is kept without reset, or (``stop_when_done``) every
-        goal has been reached ``hold`` seconds ago, standing (this may go past the duration); returns the
-        summary, whose ``ended`` says which. ``on_step`` runs after each step (a video writer); its time is not
-        the controller's."""
-        from hsn_sim.progress import progress
-
-        duration = duration or self.duration or 60.0
-        if not (np.isfinite(duration) and duration > 0 and np.isfinite(hold) and hold >= 0):
-            raise ValueError(f"duration {duration} s, hold {hold} s: give a positive duration and a hold of 0 or more")
-        total, began, outside = int(round(duration * CONTROL_HZ)), time.perf_counter(), 0.0
-        self.ended = "time_out"
-        with progress(total=total, desc="simulating", unit=" steps", disable=not show_progress, leave=False) as bar:
-            while True:
-                n = len(self.log.qpos)  # rewinds take steps back
-                if stop_when_done and self.done and n >= round((self.queue.last_reached + hold) * CONTROL_HZ):
-                    self.ended = "all_goals_reached"
-                    break
-                if n >= total and not (stop_when_done and self.done):
-                    break
-                result = self.step()
-                bar.update(min(len(self.log.qpos), total) - bar.n)
-                if on_step is not None:
-                    tick = time.perf_counter()
-                    on_step(self)
-                    outside += time.perf_counter() - tick
-                if result["fell"] and stop_on_fall and not self.config.reset_on_fall:
-                    self.ended = "fall_kept"
-                    break
-        return self.summary(time.perf_counter() - began - outside)
+    def run(self, duration: float | None = None, **options) -> dict:
+        """Step until the run ends (:func:`hsn_sim.controller.run.run`: its options); returns the summary."""
+        return run(self, duration, **options)
 
     def summary(self, wall_seconds: float) -> dict:
         return self.log.summary(self.queue.report(), self.done, self.ended, wall_seconds)

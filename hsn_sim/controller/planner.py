@@ -55,11 +55,11 @@ class Planner:
         self.rng = np.random.default_rng(seed)
         self.standing = standing_pose(humanoid)
 
-    def start_pose(self, facing_xy: np.ndarray | None) -> np.ndarray:
-        """(2, 21, 3): standing at the origin, facing ``facing_xy`` (a ground point; None: +X)."""
-        heading = 0.0
-        if facing_xy is not None and np.all(np.isfinite(facing_xy)) and np.linalg.norm(facing_xy) > 1e-6:
-            heading = float(np.arctan2(facing_xy[1], facing_xy[0]))
+    def start_pose(self, goals) -> np.ndarray:
+        """(2, 21, 3): standing at the origin, facing the first of ``goals`` (without one: +X)."""
+        heading, first = 0.0, np.asarray(goals, dtype=float).reshape(-1, 2)[:1]
+        if len(first) and np.all(np.isfinite(first)) and np.linalg.norm(first) > 1e-6:
+            heading = float(np.arctan2(first[0, 1], first[0, 0]))
         return np.repeat(placed(self.standing, np.zeros(2), heading)[None], 2, axis=0)
 
     def fill(self, buffer: ReferenceBuffer, goals: GoalQueue, need: int, hold_frames: int, plan_seconds: list) -> None:

@@ -97,6 +97,18 @@ class Rewinder:
             return 0  # every goal reached by then: the replan would stand the same way again
         return back
 
+    def undo_fall(self, c) -> bool:
+        """Rewind controller ``c`` past the fall it just made and replan with another seed; False when the
+        fall is to be kept."""
+        back = self.steps_for_fall(len(c.log.qpos))
+        if not back:
+            return False
+        c.restore(back)
+        c.log.rewinds += 1
+        c.planner.rng = np.random.default_rng([c.seed, c.log.rewinds])  # another plan than the one that fell
+        c.replan()
+        return True
+
     def oldest_frame(self, now: int) -> int:
         """The oldest reference frame a rewind may return to (``now`` with an empty history)."""
         return min([s.env.frame for s in self.history] + [now])
