@@ -8,29 +8,27 @@ training environment ``hsn_sim/ControlTrack-v0`` (:mod:`.env`), random pushes (:
 the saving of what it simulated (:mod:`.recording`) live here too.
 """
 
-from hsn_sim.controller.config import ControllerConfig, ZeroPolicy
-from hsn_sim.controller.goals import (
-    MAX_GOAL_DISTANCE,
-    REACH_SPEED,
-    GoalQueue,
-    RandomGoals,
-    check_goal_list,
-    scenario_goals,
-    scenario_time_limit,
-)
-from hsn_sim.controller.loop import Controller
-from hsn_sim.controller.planner import PLAN_REACH
+import importlib
 
-__all__ = [
-    "MAX_GOAL_DISTANCE",
-    "PLAN_REACH",
-    "REACH_SPEED",
-    "Controller",
-    "ControllerConfig",
-    "GoalQueue",
-    "RandomGoals",
-    "ZeroPolicy",
-    "check_goal_list",
-    "scenario_goals",
-    "scenario_time_limit",
-]
+# Loaded on first use, so that the set-up's constants (what the command line needs to build its parser)
+# come without torch and MuJoCo.
+_EXPORTS = {
+    "Controller": "loop",
+    "ControllerConfig": "config",
+    "ZeroPolicy": "config",
+    "GoalQueue": "goals",
+    "RandomGoals": "goals",
+    "check_goal_list": "goals",
+    "scenario_goals": "goals",
+    "scenario_time_limit": "goals",
+    "MAX_GOAL_DISTANCE": "goals",
+    "REACH_SPEED": "goals",
+    "PLAN_REACH": "planner",
+}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'hsn_sim.controller' has no attribute {name!r}")
+    return getattr(importlib.import_module(f"hsn_sim.controller.{_EXPORTS[name]}"), name)

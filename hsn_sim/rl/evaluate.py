@@ -108,10 +108,12 @@ def evaluate_tracker(
     videos: str | Path | None = None,
     progress: bool = True,
     labels: dict[str, tuple[str | None, str | None]] | None = None,
+    save_folder: str | Path | None = None,
 ) -> dict:
     """The report of ``hsn-sim eval tracker``. ``labels``: clip name -> (content, style), for the
     tables per content and per style. The feasibility metrics of the simulated motion stand beside
-    those of the reference frames it tracked, on the same body points (the foot boxes' corners)."""
+    those of the reference frames it tracked, on the same body points (the foot boxes' corners).
+    ``save_folder``: a recording of each episode there (:func:`save_episodes`)."""
     max_steps = int(max_seconds * CONTROL_HZ) if max_seconds else max(len(c) for c in library.clips)
     episodes = track_episodes(policy, library, max_steps, progress)
     sim_feasibility = _mean_feasibility([_trajectory(e.qpos) for e in episodes])
@@ -146,7 +148,26 @@ def evaluate_tracker(
     ]
     if videos is not None:
         report["videos"] = write_best_and_worst(episodes, Path(videos))
+    if save_folder is not None:
+        report["recordings"] = str(save_episodes(episodes, Path(save_folder)))
     return report
+
+
+def save_episodes(episodes: list[Episode], folder: Path) -> Path:
+    """One recording per episode (``NNNN_<clip>.npz``, in library order: the simulated motion and the
+    reference frames it tracked; ``hsn-sim play`` plays one with the reference as the ghost)."""
+    import re
+
+    from hsn_sim.sim.recording import Recording
+
+    folder.mkdir(parents=True, exist_ok=True)
+    for k, e in enumerate(episodes):
+        name = re.sub(r"[^A-Za-z0-9._-]+", "_", e.clip).strip("_")[-80:]
+        provenance = {"source": "hsn-sim eval tracker", "clip": e.clip, "success": e.success, "fell": e.fell}
+        Recording(e.qpos, e.reference_qpos, e.reference, float(CONTROL_HZ), provenance=provenance).save(
+            folder / f"{k:04d}_{name}.npz"
+        )
+    return folder
 
 
 def write_best_and_worst(episodes: list[Episode], folder: Path) -> dict:

@@ -22,11 +22,18 @@ def _markers(controller, step: int) -> list[np.ndarray]:
 
 
 def record_video(
-    controller, path: str | Path, duration: float, settings: VideoSettings | None = None, ghost: bool = True
+    controller,
+    path: str | Path,
+    duration: float,
+    settings: VideoSettings | None = None,
+    ghost: bool = True,
+    hold: float = 0.0,
+    on_step=None,
 ) -> dict:
-    """Run the controller until every goal is reached or for ``duration`` seconds, rendering every control
-    step of the motion it kept (falls it rewound are not in it) as soon as no rewind can take it back, so
-    that a video of any length holds no more than the rewind history in memory; returns the summary."""
+    """Run the controller until every goal is reached and stood at ``hold`` seconds, or for ``duration``
+    seconds, rendering every control step of the motion it kept (falls it rewound are not in it) as soon
+    as no rewind can take it back, so that a video of any length holds no more than the rewind history in
+    memory; ``on_step`` runs after each step besides; returns the summary."""
     import imageio.v2 as imageio
 
     renderer = OffscreenRenderer(settings or VideoSettings())
@@ -41,7 +48,12 @@ def record_video(
                     writer.append_data(renderer.frame(c.log.qpos[step], reference, markers=_markers(c, step)))
                     written += 1
 
-            summary = controller.run(duration, on_step=flush, show_progress=True)
+            def step_done(c) -> None:
+                flush(c)
+                if on_step is not None:
+                    on_step(c)
+
+            summary = controller.run(duration, on_step=step_done, show_progress=True, hold=hold)
             flush(controller, len(controller.log.qpos))
     finally:
         renderer.close()

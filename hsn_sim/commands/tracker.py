@@ -1,0 +1,305 @@
+"""``hsn-sim train tracker``, ``hsn-sim eval tracker`` and ``hsn-sim export tracker``: the motion libraries,
+policies and training runs a command names, and the commands themselves."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from hsn_sim.commands.common import names_arg, offsets_arg
+from hsn_sim.paths import CACHE_ENV, cache_dir
+
+
+def _library_path(spec: str, split: str, log_folder: Path, cache: Path) -> str:
+    """A MotionLibrary file: given as a path, built from any motion file (one clip, e.g. for DeepMimic's
+    one-clip mode), built from the cache's locomotion clips ('locomotion', Track-v0's), or from every
+    clip of the cache's tracker set ('all': train, validation or held_out, :mod:`hsn_sim.rl.libraries`)."""
+    from hsn_sim.data.dataset import LOCOMOTION
+    from hsn_sim.rl.train import build_library
+
+    if spec == "all":
+        from hsn_sim.rl.libraries import build_tracker_library
+
+        which = {"held_out": "validation"}.get(split, split)
+        out = log_folder / "libraries" / f"all_{which}.npz"
+        if not out.is_file():
+            build_tracker_library(cache, which, out, standing=120 if which == "train" else 0)
+        return str(out)
+    if spec != "locomotion":
+        path = Path(spec)
+        if not path.is_file():
+            raise FileNotFoundError(f"{spec}: no such motion library or motion file")
+        if path.suffix == ".npz" and "library_version" in np.load(path).files:
+            return spec
+        from hsn_sim.envs.library import MotionLibrary
+        from hsn_sim.io.load import load_motion
+
+        out = log_folder / "libraries" / f"{path.stem}_library.npz"
+        out.parent.mkdir(parents=True, exist_ok=True)
+        MotionLibrary.from_motions([load_motion(path)]).save(out)
+        return str(out)
+    out = log_folder / "libraries" / f"locomotion_{split}.npz"
+    if not out.is_file():
+        out.parent.mkdir(parents=True, exist_ok=True)
+        build_library(cache, LOCOMOTION, split, out, max_clips=None if split == "train" else 60)
+    return str(out)
+
+
+def _change_run_libraries(run: Path, args, log_folder: Path, cache: Path) -> None:
+    """A resumed run continues on other libraries (config.yml updated; the change logged in changes.log)."""
+    import time
+
+    import yaml
+
+    saved = yaml.safe_load((run / "config.yml").read_text())
+    changed = {}
+    if args.motions:
+        changed["motions"] = _library_path(args.motions, "train", log_folder, cache)
+    if args.eval_motions:
+        changed["eval_motions"] = _library_path(args.eval_motions, "held_out", log_folder, cache)
+    (run / "config.yml").write_text(yaml.safe_dump({**saved, **changed}, sort_keys=False))
+    with open(run / "changes.log", "a") as f:
+        f.write(f"{time.strftime('%Y-%m-%d %H:%M:%S')} {changed}\n")
+
+
+def cmd_train_tracker(args) -> int:
+    from hsn_sim.rl.train import ENV_ID, V0_ENV_ID, TrackerConfig, default_log_folder, train_tracker
+
+    log_folder = Path(args.log_folder or default_log_folder())
+    cache = Path(args.cache) if args.cache else cache_dir()
+    v1 = args.env == "v1"
+    motions = args.motions or ("all" if v1 else "locomotion")
+    eval_motions = args.eval_motions or motions
+    config = TrackerConfig(
+        motions=_library_path(motions, "train", log_folder, cache) if not args.resume else "",
+        eval_motions=_library_path(eval_motions, "held_out", log_folder, cache) if not args.resume else None,
+        env_id=ENV_ID if v1 else V0_ENV_ID,
+        **({"timesteps": args.timesteps} if args.timesteps else {}),
+        **({"n_envs": args.n_envs} if args.n_envs else {} if v1 else {"n_envs": 2}),
+        **({} if v1 else {"n_steps": 2048, "batch_size": 512, "n_epochs": 5, "gamma": 0.95, "learning_rate": 5e-5}),
+        seed=args.seed,
+        log_folder=str(log_folder),
+        device=args.device,
+        phase_obs=args.phase,
+        far_frames=args.far_frames,
+        **({"learning_rate": args.learning_rate} if args.learning_rate else {}),
+        controller_envs=args.controller_envs,
+        controller_cache=str(cache),
+        init_from=args.init_from,
+    )
+    if args.resume and (args.motions or args.eval_motions):
+        _change_run_libraries(Path(args.resume), args, log_folder, cache)
+    if v1 and (args.phase or args.far_frames):
+        from hsn_sim.envs.tracking import TrackingConfig
+        from hsn_sim.envs.tracking.config import ObservationConfig
+
+        task = TrackingConfig.from_dict(config.task)
+        config.task = task.replace(observation=ObservationConfig(far_frames=tuple(args.far_frames), phase=args.phase)).to_dict()
+    run = train_tracker(config, resume=args.resume, timesteps=args.timesteps)
+    print(f"run folder: {run}")
+    return 0
+
+
+def _run_model(run: Path, checkpoint: str | None) -> tuple[Path, Path]:
+    """A training run's model and its statistics: ``best`` (the evaluation's best), ``latest`` (the newest
+    checkpoint) or ``final`` (saved when training ended); None: the best, or the final one without it."""
+    from hsn_sim.rl.train import latest_checkpoint, saved_config
+
+    best = (run / "best_model.zip", run / "best_vecnormalize.pkl")
+    final = (run / f"{saved_config(run).run_prefix}.zip", run / "vecnormalize.pkl")
+    if checkpoint is None:
+        checkpoint = "best" if all(p.is_file() for p in best) else "final"
+    if checkpoint == "latest":
+        return latest_checkpoint(run)[:2]
+    chosen = best if checkpoint == "best" else final
+    missing = [p.name for p in chosen if not p.is_file()]
+    if missing:
+        has = sorted(p.name for p in run.iterdir()) if run.is_dir() else []
+        raise FileNotFoundError(f"{run}: no {checkpoint} model ({', '.join(missing)} missing); the run holds: {', '.join(has)}")
+    return chosen
+
+
+def _policy_folder(path: str) -> Path:
+    """A policy folder (a packaged one by name), or a training run (its model is exported into <run>/policy first)."""
+    import yaml
+
+    from hsn_sim.paths import packaged_or_path
+    from hsn_sim.rl.policy import export_policy
+
+    folder = packaged_or_path(path)
+    if (folder / "policy.json").is_file():
+        return folder
+    if (folder / "config.yml").is_file():
+        config = yaml.safe_load((folder / "config.yml").read_text())
+        model, stats = _run_model(folder, None)
+        return export_policy(model, stats, folder / "policy", config)
+    raise FileNotFoundError(f"{path}: neither a policy folder (policy.json) nor a training run (config.yml)")
+
+
+def _evaluation_library(specs: list[str], groups: list[str] | None, log_folder: Path, cache: Path):
+    """The references of ``hsn-sim eval tracker --motions``: a tracker set of the cache ('held_out', the
+    default, or 'validation', every clip, optionally of ``groups``), 'locomotion', a library .npz, or motion
+    files and folders in any format the importer reads."""
+    from hsn_sim.envs.library import MotionLibrary
+    from hsn_sim.rl.libraries import TRACKER_SETS, build_tracker_library
+
+    if len(specs) == 1 and specs[0] in TRACKER_SETS:
+        name = f"eval_{specs[0]}" + ("_" + "_".join(groups) if groups else "") + ".npz"
+        out = log_folder / "libraries" / name
+        if not out.is_file():
+            build_tracker_library(cache, specs[0], out, groups=tuple(groups) if groups else None)
+        return MotionLibrary.load(out)
+    if len(specs) == 1 and (specs[0] == "locomotion" or specs[0].endswith(".npz") and Path(specs[0]).is_file()):
+        return MotionLibrary.load(_library_path(specs[0], "held_out", log_folder, cache))
+    from hsn_sim.io.load import load_motion
+
+    files = []
+    for spec in specs:
+        path = Path(spec)
+        if path.is_dir():
+            files += sorted(p for p in path.rglob("*") if p.is_file())
+        elif path.is_file():
+            files.append(path)
+        else:
+            raise FileNotFoundError(f"{spec}: no such motion file, folder or library")
+    motions, refused = [], []
+    for f in files:
+        try:
+            motions.append(load_motion(f))
+        except Exception as exc:  # any reader's error: the file is listed, the others go on
+            refused.append(f"{f}: {exc}")
+    for line in refused:
+        print(f"skipped {line}", file=sys.stderr)
+    if not motions:
+        raise ValueError(f"no readable motion among {len(files)} file(s)")
+    return MotionLibrary.from_motions(motions, show_progress=True)
+
+
+def _clip_labels(cache: Path) -> dict[str, tuple[str | None, str | None]]:
+    from hsn_sim.data.dataset import Dataset, list_imports
+
+    if not list_imports(cache):
+        return {}
+    return {c.id: (c.content, c.style) for c in Dataset.load(cache).clips}
+
+
+def cmd_eval_tracker(args) -> int:
+    import json
+
+    from hsn_sim.rl.evaluate import evaluate_tracker
+    from hsn_sim.rl.policy import TrackerPolicy
+
+    policy = TrackerPolicy.load(_policy_folder(args.policy))
+    cache = Path(args.cache) if args.cache else cache_dir()
+    library = _evaluation_library(args.motions, args.groups, Path(args.log_folder), cache)
+    if args.max_clips:
+        library = library.subset(args.max_clips, seed=args.seed)
+    report = evaluate_tracker(
+        policy,
+        library,
+        max_seconds=args.max_seconds,
+        videos=args.videos,
+        labels=_clip_labels(cache),
+        save_folder=args.save_folder,
+    )
+    text = json.dumps({k: v for k, v in report.items() if k != "per_clip"}, indent=1)
+    print(text)
+    if args.json:
+        Path(args.json).write_text(json.dumps(report, indent=1))
+    return 0
+
+
+def cmd_export_tracker(args) -> int:
+    import yaml
+
+    from hsn_sim.rl.policy import export_onnx, export_policy
+
+    run = Path(args.run)
+    if not (run / "config.yml").is_file():
+        raise FileNotFoundError(f"{run}: not a training run (no config.yml)")
+    config = yaml.safe_load((run / "config.yml").read_text())
+    model, stats = _run_model(run, args.checkpoint)
+    out = export_policy(model, stats, Path(args.output), config, {"source_run": run.name, "source_model": model.name})
+    print(f"exported {model} to {out}")
+    if args.onnx:
+        print(f"ONNX graph (observation normalisation and policy): {export_onnx(out)}")
+    return 0
+
+
+def add_parsers(train, evaluate, export) -> None:
+    p = train.add_parser("tracker", help="PPO tracker on hsn_sim/Track-v1 (stable-baselines3)")
+    p.add_argument("--env", default="v1", choices=["v1", "v0"], help="Track-v1 (batched, default) or the older Track-v0")
+    p.add_argument(
+        "--motions",
+        help="motion library .npz or motion file; 'all' (Track-v1's default: every clip of the cache's training set, "
+        "and standing) or 'locomotion' (Track-v0's default: the training split's walks, runs and turns)",
+    )
+    p.add_argument(
+        "--eval-motions", help="library to validate on: 'all' is the validation set (Track-v0: 'locomotion', held-out clips)"
+    )
+    p.add_argument("--timesteps", type=int, help="total env steps (default 2,000,000; a resumed run keeps its config.yml's)")
+    p.add_argument("--n-envs", type=int, help="environments (Track-v1: stepped together in one process, default 64; v0: 2)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--resume", help="run folder to continue from its newest checkpoint")
+    p.add_argument(
+        "--log-folder",
+        help="runs go to LOG_FOLDER/ppo/Track-vN_M (default: $HSN_SIM_RUNS or ./runs; keep it outside the work tree)",
+    )
+    p.add_argument("--cache", help=f"dataset cache (default: ${CACHE_ENV} or the user cache folder)")
+    p.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
+    p.add_argument(
+        "--learning-rate", type=float, help="PPO's initial learning rate, decaying linearly (default: TrackerConfig's)"
+    )
+    p.add_argument("--phase", action="store_true", help="DeepMimic's one-clip mode: the clip's phase is observed")
+    p.add_argument(
+        "--far-frames",
+        type=offsets_arg,
+        default=[],
+        help="farther reference frames observed besides the next two, e.g. 10,20 (with --init-from a policy without "
+        "them: its observation is widened, the new inputs starting at zero weight)",
+    )
+    p.add_argument(
+        "--controller-envs",
+        type=int,
+        default=0,
+        help="how many of the environments run the controller's loop (hsn_sim/ControlTrack-v0: random goal scenarios, "
+        "the reference planned live from the cache's walks); the evaluation then runs there",
+    )
+    p.add_argument("--init-from", help="exported policy folder to start from (fine-tuning; a new run with its own step count)")
+    p.set_defaults(func=cmd_train_tracker)
+
+    p = evaluate.add_parser("tracker", help="success rate and errors of a tracker on references")
+    p.add_argument("policy", help="policy folder, packaged policy by name (policies/tracker, tracker) or a training run folder")
+    p.add_argument(
+        "--motions",
+        nargs="+",
+        default=["held_out"],
+        help="'held_out' (every clip of the cache's D_R, the default), 'validation', 'locomotion' (60 held-out "
+        "walks, runs and turns), a library .npz, or motion files and folders (any format 'data import' reads)",
+    )
+    p.add_argument("--groups", type=names_arg, help="with held_out/validation: only these groups, e.g. bandai-namco")
+    p.add_argument("--max-clips", type=int, help="evaluate on this many clips drawn at random across the library")
+    p.add_argument("--seed", type=int, default=0, help="the draw of --max-clips")
+    p.add_argument("--json", help="write the full report (per clip) to this file")
+    p.add_argument("--videos", help="folder for videos of the best and the worst episode")
+    p.add_argument("--save-folder", help="folder for a recording of every episode (.npz; hsn-sim play plays one)")
+    p.add_argument("--max-seconds", type=float, default=10.0, help="episode length limit (0: each reference to its end)")
+    p.add_argument("--log-folder", default="runs", help="where evaluation libraries are built and kept")
+    p.add_argument("--cache")
+    p.set_defaults(func=cmd_eval_tracker)
+
+    p = export.add_parser("tracker", help="copy a run's model and statistics into a self-describing policy folder")
+    p.add_argument("run")
+    p.add_argument("-o", "--output", required=True)
+    p.add_argument(
+        "--checkpoint",
+        choices=["best", "latest", "final"],
+        help="best: the evaluation's best; latest: the newest checkpoint; final: the model saved when training ended "
+        "(default: best, or final when the run has no best model)",
+    )
+    p.add_argument(
+        "--onnx", action="store_true", help="also write policy.onnx: observation normalisation and policy in one graph"
+    )
+    p.set_defaults(func=cmd_export_tracker)
