@@ -4,7 +4,7 @@
 
 Runs what ``hsn-sim demo --headless --random-goals --reset-on-fall`` runs (falls rewound, a fall kept is
 reset onto the reference) and reports the RSS series, its growth after minute 5 and what the log keeps
-by design over the same span (296 bytes a step, see :mod:`hsn_sim.controller`).
+by design over the same span (296 bytes a step, see :mod:`hsn_sim.controller.log`).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hsn_sim.cli import CONTROLLER_POLICY, controller_generator
+from hsn_sim.controller.setup import CONTROLLER_POLICY, controller_generator
 from hsn_sim.controller import Controller, ControllerConfig, RandomGoals
 from hsn_sim.envs.track import CONTROL_HZ
 from hsn_sim.paths import cache_dir, policies_dir

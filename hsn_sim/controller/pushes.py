@@ -43,7 +43,7 @@ class Pushes:
         angles = rng.uniform(-np.pi, np.pi, len(starts))
         self.forces = force * np.stack([np.cos(angles), np.sin(angles), np.zeros(len(starts))], axis=1)
         self.steps = max(int(round(seconds * CONTROL_HZ)), 1)
-        self.force, self.seconds = force, seconds
+        self.force, self.seconds, self.interval = force, seconds, interval
         self.falls: list[int] = []  # the steps at which a fall happened (kept or rewound)
         self._seen = (0, 0, 0)  # log length, falls, rewinds after the last step
 
@@ -66,6 +66,7 @@ class Pushes:
         return {
             "force_n": self.force,
             "seconds": self.seconds,
+            "interval_s": list(self.interval),
             "given": int(len(given)),
             "judged": int(judged.sum()),
             "absorbed": int((judged & ~fell).sum()),
