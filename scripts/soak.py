@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hsn_sim.controller.setup import CONTROLLER_POLICY, controller_generator
 from hsn_sim.controller import Controller, ControllerConfig, RandomGoals
+from hsn_sim.controller.setup import CONTROLLER_POLICY, controller_generator
 from hsn_sim.envs.track import CONTROL_HZ
 from hsn_sim.paths import cache_dir, policies_dir
 from hsn_sim.rl.policy import TrackerPolicy
