@@ -292,3 +292,20 @@ def test_restoring_a_saved_state_replays_exactly_and_forgets_later_warnings(libr
     batch.restore_state(0, saved)
     assert [batch.step(a)["reward"][0] for a in actions] == first
     assert batch.physics_error[0] is None
+
+
+def test_the_controller_refuses_a_track_v1_policy(library, tmp_path):
+    """Its observation has Track-v0's size, but the controller's loop steps physics at 240 Hz."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from hsn_sim.controller.setup import controller_policy
+    from hsn_sim.rl.policy import export_policy
+    from hsn_sim.rl.train import TrackerConfig
+
+    venv = VecNormalize(BatchedTrackingEnv(library, 2), norm_reward=False)
+    PPO("MlpPolicy", venv, n_steps=8, batch_size=16, policy_kwargs={"net_arch": [8]}).save(tmp_path / "m.zip")
+    venv.save(str(tmp_path / "v.pkl"))
+    folder = export_policy(tmp_path / "m.zip", tmp_path / "v.pkl", tmp_path / "p", dataclasses.asdict(TrackerConfig(motions="")))
+    with pytest.raises(ValueError, match="a Track-v1 policy; the controller's loop runs Track-v0"):
+        controller_policy(str(folder))

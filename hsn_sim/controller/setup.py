@@ -42,7 +42,13 @@ def controller_policy(spec: str | None = None):
 
     if spec == "zero":
         return ZeroPolicy()
-    return TrackerPolicy.load(packaged_or_path(spec or CONTROLLER_POLICY))
+    policy = TrackerPolicy.load(packaged_or_path(spec or CONTROLLER_POLICY))
+    if policy.task is not None:  # same observation size, other physics rate: it would run, wrongly
+        raise ValueError(
+            f"{policy.path}: a Track-v1 policy; the controller's loop runs Track-v0 (240 Hz physics), so it takes "
+            f"Track-v0 policies such as {CONTROLLER_POLICY!r}"
+        )
+    return policy
 
 
 def excluded_styles_arg(text: str) -> tuple[str, ...]:
