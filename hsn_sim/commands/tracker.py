@@ -67,6 +67,9 @@ def _change_run_libraries(run: Path, args, log_folder: Path, cache: Path) -> Non
         f.write(f"{time.strftime('%Y-%m-%d %H:%M:%S')} {changed}\n")
 
 
+ROLLOUT_SAMPLES = 4096  # Track-v1: samples per PPO rollout whatever --n-envs (TrackerConfig's 64 envs x 64 steps)
+
+
 def cmd_train_tracker(args) -> int:
     from hsn_sim.rl.train import ENV_ID, V0_ENV_ID, TrackerConfig, default_log_folder, train_tracker
 
@@ -83,6 +86,7 @@ def cmd_train_tracker(args) -> int:
         env_id=ENV_ID if v1 else V0_ENV_ID,
         **({"timesteps": args.timesteps} if args.timesteps else {}),
         **({"n_envs": args.n_envs} if args.n_envs else {} if v1 else {"n_envs": 2}),
+        **({"n_steps": max(ROLLOUT_SAMPLES // args.n_envs, 8)} if v1 and args.n_envs else {}),
         **({} if v1 else {"n_steps": 2048, "batch_size": 512, "n_epochs": 5, "gamma": 0.95, "learning_rate": 5e-5}),
         seed=args.seed,
         log_folder=str(log_folder),
@@ -251,7 +255,12 @@ def add_parsers(train, evaluate, export) -> None:
         "--eval-motions", help="library to validate on: 'all' is the validation set (Track-v0: 'locomotion', held-out clips)"
     )
     p.add_argument("--timesteps", type=int, help="total env steps (default 2,000,000; a resumed run keeps its config.yml's)")
-    p.add_argument("--n-envs", type=int, help="environments (Track-v1: stepped together in one process, default 64; v0: 2)")
+    p.add_argument(
+        "--n-envs",
+        type=int,
+        help=f"environments (Track-v1: stepped together in one process, default 64, each rollout {ROLLOUT_SAMPLES:,} "
+        "samples: n_steps = 4096 / N; v0: 2)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
         "--resume",

@@ -110,6 +110,10 @@ class TrackerConfig:
             raise ValueError(f"env_id must be {ENV_ID!r} or {V0_ENV_ID!r}, got {self.env_id!r}")
         if not 0 <= self.controller_envs <= self.n_envs:
             raise ValueError(f"controller_envs must be between 0 and n_envs={self.n_envs}, got {self.controller_envs}")
+        if self.batch_size > self.n_steps * self.envs_total:
+            raise ValueError(
+                f"batch_size {self.batch_size} is larger than a rollout (n_steps {self.n_steps} x {self.envs_total} envs)"
+            )
         if self.env_id == ENV_ID:
             if self.controller_envs:
                 raise ValueError("controller_envs runs hsn_sim/ControlTrack-v0, whose tracker is Track-v0's")
