@@ -43,7 +43,6 @@ class BatchedTrackingEnv(VecEnv):
         self.render_mode = None
         super().__init__(n_envs, obs_space, act_space)
         self._actions = None
-        self.episode_starts: list[tuple[int, int]] = [(0, 0)] * n_envs
 
     def reset(self) -> np.ndarray:
         for i in range(self.num_envs):
