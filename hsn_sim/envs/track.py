@@ -184,8 +184,7 @@ class TrackingEnv(gym.Env):
         self.clip_index, self.frame = 0, 0
         self._ended: str | None = None  # how the episode ended: "terminated", "truncated" or None
         self._warned_after_end = False
-        self._renderer = None
-        self._viewer = None
+        self._display = None
 
     # --- gymnasium API ---
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -375,30 +374,13 @@ class TrackingEnv(gym.Env):
             return None
         clip = self.library.clips[self.clip_index]
         ghost = clip.body_pos[min(self.frame, len(clip) - 1)]
-        if self.render_mode == "rgb_array":
-            from hsn_sim.viz.render import OffscreenRenderer
+        if self._display is None:
+            from hsn_sim.viz.render import EnvDisplay
 
-            if self._renderer is None:
-                self._renderer = OffscreenRenderer()
-            return self._renderer.frame(self.data.qpos, ghost)
-        from hsn_sim.viz.render import NoDisplayError, add_ghost, has_display
-
-        if not has_display():
-            raise NoDisplayError("render_mode='human' needs a display; use render_mode='rgb_array' and write a video")
-        if self._viewer is None:
-            import mujoco.viewer
-
-            self._viewer = mujoco.viewer.launch_passive(self.model, self.data)
-        with self._viewer.lock():
-            self._viewer.user_scn.ngeom = 0
-            add_ghost(self._viewer.user_scn, ghost, self.humanoid.skeleton.parents)
-        self._viewer.sync()
-        return None
+            self._display = EnvDisplay(self.render_mode)
+        return self._display.show(self.model, self.data, ghost, self.humanoid.skeleton.parents)
 
     def close(self):
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
-        if self._viewer is not None:
-            self._viewer.close()
-            self._viewer = None
+        if self._display is not None:
+            self._display.close()
+            self._display = None

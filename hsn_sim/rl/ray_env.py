@@ -36,12 +36,11 @@ from pathlib import Path
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 import hsn_sim
 from hsn_sim.envs.tracking.config import TrackingConfig
 from hsn_sim.envs.tracking.motions import ReferenceBank, StartSampler
-from hsn_sim.envs.tracking.vec_env import BatchedTrackingEnv, spaces
+from hsn_sim.envs.tracking.vec_env import BatchedTrackingEnv, OneObjectVecEnv, spaces
 
 INSTALL = 'pip install -e ".[ray]"  (or: pip install "ray>=2.9")'
 MAX_RECOVERIES = 5  # tries to bring back one worker for one step before the run stops
@@ -172,7 +171,7 @@ class EnvWorker:
         self.sampler.take()  # these episode ends reached the driver before the fault
 
 
-class RayVecEnv(VecEnv):
+class RayVecEnv(OneObjectVecEnv):
     """``workers`` Ray actors of ``n_envs`` environments each, as one VecEnv of ``workers * n_envs``.
 
     Ray must be initialised (:func:`connect`). Each actor asks Ray for ``threads`` CPUs (its
@@ -325,24 +324,6 @@ class RayVecEnv(VecEnv):
         for worker in self.workers:
             self.ray.kill(worker)
         self.workers = []
-
-    # --- VecEnv plumbing: one object, so attributes are the driver's for every index ---
-    def _indices(self, indices) -> list[int]:
-        if indices is None:
-            return list(range(self.num_envs))
-        return [indices] if isinstance(indices, int) else list(indices)
-
-    def get_attr(self, attr_name: str, indices=None) -> list:
-        return [getattr(self, attr_name) for _ in self._indices(indices)]
-
-    def set_attr(self, attr_name: str, value, indices=None) -> None:
-        setattr(self, attr_name, value)
-
-    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list:
-        return [getattr(self, method_name)(*method_args, **method_kwargs) for _ in self._indices(indices)]
-
-    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
-        return [False for _ in self._indices(indices)]
 
 
 def ray_vec_env(library, config, seed: int) -> RayVecEnv:

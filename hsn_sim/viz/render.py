@@ -116,6 +116,41 @@ class OffscreenRenderer:
         self.renderer.close()
 
 
+class EnvDisplay:
+    """What a tracking environment's ``render()`` shows: offscreen frames (``rgb_array``) or MuJoCo's
+    passive viewer (``human``, a display needed), the reference joints drawn as a ghost."""
+
+    def __init__(self, mode: str):
+        self.mode = mode
+        self._renderer: OffscreenRenderer | None = None
+        self._viewer = None
+
+    def show(self, model: mujoco.MjModel, data: mujoco.MjData, ghost: np.ndarray, parents: np.ndarray):
+        if self.mode == "rgb_array":
+            if self._renderer is None:
+                self._renderer = OffscreenRenderer()
+            return self._renderer.frame(data.qpos, ghost)
+        if not has_display():
+            raise NoDisplayError("render_mode='human' needs a display; use render_mode='rgb_array' and write a video")
+        if self._viewer is None:
+            import mujoco.viewer
+
+            self._viewer = mujoco.viewer.launch_passive(model, data)
+        with self._viewer.lock():
+            self._viewer.user_scn.ngeom = 0
+            add_ghost(self._viewer.user_scn, ghost, parents)
+        self._viewer.sync()
+        return None
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
+
+
 def write_video(
     reference: ReferenceTrajectory,
     path: str | Path,

@@ -120,8 +120,7 @@ class TrackingEnv(gym.Env):
         self.observation_space, self.action_space = spaces(config, len(self.batch.action_scale))
         self._done: str | None = "reset() has not been called"
         self._warned = False
-        self._renderer = None
-        self._viewer = None
+        self._display = None
 
     @property
     def data(self):
@@ -182,31 +181,14 @@ class TrackingEnv(gym.Env):
             return None
         b = self.batch
         ghost = b.bank.body_pos[b.bank.start[b.clip[0]] + b.frame[0]]
-        if self.render_mode == "rgb_array":
-            from hsn_sim.viz.render import OffscreenRenderer
+        if self._display is None:
+            from hsn_sim.viz.render import EnvDisplay
 
-            if self._renderer is None:
-                self._renderer = OffscreenRenderer()
-            return self._renderer.frame(self.data.qpos, ghost)
-        from hsn_sim.viz.render import NoDisplayError, add_ghost, has_display
-
-        if not has_display():
-            raise NoDisplayError("render_mode='human' needs a display; use render_mode='rgb_array' and write a video")
-        if self._viewer is None:
-            import mujoco.viewer
-
-            self._viewer = mujoco.viewer.launch_passive(self.model, self.data)
-        with self._viewer.lock():
-            self._viewer.user_scn.ngeom = 0
-            add_ghost(self._viewer.user_scn, ghost, b.humanoid.skeleton.parents)
-        self._viewer.sync()
-        return None
+            self._display = EnvDisplay(self.render_mode)
+        return self._display.show(self.model, self.data, ghost, b.humanoid.skeleton.parents)
 
     def close(self):
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
-        if self._viewer is not None:
-            self._viewer.close()
-            self._viewer = None
+        if self._display is not None:
+            self._display.close()
+            self._display = None
         self.batch.close()

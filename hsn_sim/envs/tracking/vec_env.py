@@ -28,7 +28,28 @@ def spaces(config: TrackingConfig, nu: int = 35) -> tuple[gym.spaces.Box, gym.sp
     return obs, gym.spaces.Box(-1.0, 1.0, shape=(nu,), dtype=np.float32)
 
 
-class BatchedTrackingEnv(VecEnv):
+class OneObjectVecEnv(VecEnv):
+    """A VecEnv that is one object rather than a list of envs: attributes and methods are its own for every index."""
+
+    def _indices(self, indices) -> list[int]:
+        if indices is None:
+            return list(range(self.num_envs))
+        return [indices] if isinstance(indices, int) else list(indices)
+
+    def get_attr(self, attr_name: str, indices=None) -> list:
+        return [getattr(self, attr_name) for _ in self._indices(indices)]
+
+    def set_attr(self, attr_name: str, value, indices=None) -> None:
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list:
+        return [getattr(self, method_name)(*method_args, **method_kwargs) for _ in self._indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False for _ in self._indices(indices)]
+
+
+class BatchedTrackingEnv(OneObjectVecEnv):
     def __init__(
         self,
         motions: MotionLibrary | ReferenceBank,
@@ -94,21 +115,3 @@ class BatchedTrackingEnv(VecEnv):
 
     def close(self) -> None:
         self.batch.close()
-
-    # --- VecEnv plumbing: one object, so attributes are the batch's for every index ---
-    def _indices(self, indices) -> list[int]:
-        if indices is None:
-            return list(range(self.num_envs))
-        return [indices] if isinstance(indices, int) else list(indices)
-
-    def get_attr(self, attr_name: str, indices=None) -> list:
-        return [getattr(self, attr_name) for _ in self._indices(indices)]
-
-    def set_attr(self, attr_name: str, value, indices=None) -> None:
-        setattr(self, attr_name, value)
-
-    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list:
-        return [getattr(self, method_name)(*method_args, **method_kwargs) for _ in self._indices(indices)]
-
-    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
-        return [False for _ in self._indices(indices)]
