@@ -52,10 +52,17 @@ def cmd_data_import(args) -> int:
         console.print(f"[red]skipped[/red] {path}: {error}")
     auto = [c.path for c in report.clips if c.joint_map == "auto"]
     if auto:
-        console.print(
-            f"{len(auto)} files mapped from their joint names (no built-in map fits them); "
-            f"the mapping chosen: hsn-sim data joints {root / auto[0] if (root / auto[0]).is_file() else auto[0]}"
-        )
+        # clip paths start with the imported folder's name
+        first = next((p for p in (root.parent / auto[0], root / auto[0]) if p.is_file()), Path(auto[0]))
+        console.print(f"{len(auto)} files mapped from their joint names (no built-in map fits them)")
+        if first.is_file():  # the table of the first (a file inside an archive: its command)
+            from hsn_sim.automap import auto_joint_map, format_table
+            from hsn_sim.io.load import read_source
+
+            console.print(f"{first}: canonical joint <- source joint", markup=False)
+            console.print(format_table(auto_joint_map(read_source(first))[1]), markup=False)
+        else:
+            console.print(f"the mapping chosen: hsn-sim data joints {first}")
     for warning in report.warnings:
         console.print(f"[yellow]warning[/yellow]: {warning}")
     console.print(

@@ -272,3 +272,20 @@ def test_cmu_bvh_in_its_other_naming_maps_as_the_built_in_map(mocap):
     for joint, spec in builtin.joints.items():
         if isinstance(spec, str):
             assert joint_map.joints[joint] == other.get(spec, spec), joint
+
+
+def test_import_prints_the_mapping_it_chose(walk_bvh, base, tmp_path, capsys):
+    from hsn_sim.cli import main
+
+    mixamo_names = {n: new for n, new in zip(base.names, mixamo(base).names, strict=False)}
+    renamed = re.sub(
+        r"\b(ROOT|JOINT) (\w+)",
+        lambda m: f"{m.group(1)} {mixamo_names[m.group(2)].replace('mixamorig:', '')}",
+        walk_bvh.read_text(),
+    )
+    (tmp_path / "data").mkdir()
+    (tmp_path / "data" / "mixamo.bvh").write_text(renamed)
+    assert main(["data", "import", str(tmp_path / "data"), "--cache", str(tmp_path / "cache")]) == 0
+    out = capsys.readouterr().out
+    assert "1 files mapped from their joint names" in out
+    assert re.search(r"left_hip\s.*LeftUpLeg", out) and re.search(r"right_knee\s.*RightLeg", out)
