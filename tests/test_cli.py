@@ -63,3 +63,29 @@ def test_generate_style_and_demo_commands(imported, tmp_path, capsys):
     assert main([*args, "--goal", "1.5,0"]) == 0
     report = json.loads(summary.read_text())
     assert report["simulated_seconds"] <= 3.0 and report["underruns"] == 0 and len(report["goals"]) == 1
+
+
+def test_eval_tracker_takes_a_folder_of_motion_files(tmp_path, capsys):
+    """Motion files in any format the importer reads; one that cannot be read is listed and the others tracked."""
+    import json
+
+    from hsn_sim.data.packaged import packaged_motions
+    from hsn_sim.io.export import write_motion_bvh
+
+    folder = tmp_path / "clips"
+    folder.mkdir()
+    for k, motion in enumerate(packaged_motions(("walk",), turns=[0.0, 0.3], seconds=2)):
+        write_motion_bvh(motion, folder / f"walk{k}.bvh")
+    (folder / "broken.bvh").write_text("HIERARCHY\nROOT")
+    report = tmp_path / "eval.json"
+    assert (
+        main(["eval", "tracker", "tracker_controller", "--motions", str(folder), "--max-seconds", "1", "--json", str(report)])
+        == 0
+    )
+    captured = capsys.readouterr()
+    assert "skipped" in captured.err and "broken.bvh" in captured.err
+    result = json.loads(report.read_text())
+    assert result["episodes"] == 2 and sorted(c["clip"].rsplit("/", 1)[-1] for c in result["per_clip"]) == [
+        "walk0.bvh",
+        "walk1.bvh",
+    ]
