@@ -1,12 +1,15 @@
 """Standing: can a Track-v1 tracker hold a standing reference?
 
-A 20 s reference of one standing frame (the model's standing keyframe, or the first frame of a
-clip of a library) held still; EPISODES episodes, each from an initial state perturbed as in
+A 20 s reference of one standing frame held still: with --library LIB, episode i holds the first
+frame of the i-th of LIB's clips that begin standing still (as many different frames as there are
+episodes, or as such clips), or with --clip K that clip's first frame for every episode; without
+--library, the model's standing keyframe (which no training clip holds); EPISODES episodes, each from an initial state perturbed as in
 training (hinges +-0.05 rad, velocities +-0.1 rad/s and m/s, floor friction x [0.5, 1.25], masses
 x [0.9, 1.1], the policy's own TrackingConfig.perturbation) without pushes, unless --pushes; the
 time limit lifted to 20 s. Held: no fall and the mean body error never above 0.5 m.
 
-Usage: python scripts/eval_standing.py POLICY [--episodes 100] [--seconds 20] [--pushes] [--json out.json]
+Usage: python scripts/eval_standing.py POLICY [--library LIB.npz [--clip K]] [--episodes 100] [--seconds 20]
+       [--pushes] [--json out.json]
 """
 
 from __future__ import annotations
@@ -26,12 +29,22 @@ from hsn_sim.paths import packaged_or_path
 from hsn_sim.rl.policy import TrackerPolicy
 
 
+def begins_standing(clip, speed: float = 0.1) -> bool:
+    """Its pelvis moves slower than ``speed`` (m/s) over the first 6 frames."""
+    steps = np.linalg.norm(np.diff(clip.body_pos[:6, 0], axis=0), axis=1)
+    return len(steps) == 5 and steps.max() * clip.fps < speed
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("policy")
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--seconds", type=float, default=20.0)
     parser.add_argument("--pushes", action="store_true", help="keep the training's pushes too")
+    parser.add_argument("--library", help="take the standing frame from this library (default: the standing keyframe)")
+    parser.add_argument(
+        "--clip", type=int, help="with --library: this clip's first frame (default: the first clip that begins standing)"
+    )
     parser.add_argument("--json")
     args = parser.parse_args()
     policy = TrackerPolicy.load(packaged_or_path(args.policy))
@@ -44,11 +57,19 @@ def main() -> None:
         sampling=SamplingConfig(adaptive=False),
         termination=TerminationConfig(distance=0.5),
     )
-    clip = held(standing_pose(), args.seconds + 1.0 / 30)
-    batch = TrackingBatch(ReferenceBank(MotionLibrary([clip]), 30), config, args.episodes, threads=2)
+    seconds = args.seconds + 1.0 / 30
+    if args.library:
+        library = MotionLibrary.load(args.library)
+        picks = [args.clip] if args.clip is not None else [i for i, c in enumerate(library.clips) if begins_standing(c)]
+        picks = picks[: args.episodes]
+        clips = [held(library.clips[k].qpos[0], seconds, name=library.clips[k].name) for k in picks]
+        source = f"frame 0 of {len(clips)} clip(s) of {args.library} that begin standing"
+    else:
+        clips, source = [held(standing_pose(), seconds)], "the model's standing keyframe"
+    batch = TrackingBatch(ReferenceBank(MotionLibrary(clips), 30), config, args.episodes, threads=2)
     for i in range(args.episodes):
         batch.rngs[i] = np.random.default_rng(i)
-        batch.reset_env(i, 0, 0)
+        batch.reset_env(i, i % len(clips), 0)
     steps = int(round(args.seconds * 30))
     alive = np.ones(args.episodes, bool)
     held_for = np.zeros(args.episodes)
@@ -62,6 +83,7 @@ def main() -> None:
         obs = batch.observe()
     result = {
         "policy": str(args.policy),
+        "standing_frame": source,
         "episodes": args.episodes,
         "seconds": args.seconds,
         "pushes": bool(args.pushes),
