@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import time
 
@@ -164,8 +165,8 @@ def main() -> None:
     driver_us = learn["update_seconds_per_million_samples"] + learn["forward_us_per_sample"] + transport
     out = {
         "machine": {"cpus": 2, "python": platform.python_version(), "torch": torch.__version__, "ray": ray.__version__},
-        "note": "both cores are shared with other work (a long training run): local and Ray alternate in one run, "
-        "so the ratio holds; the absolute rates are below an idle machine's",
+        "note": "local and Ray alternate in one run, so the ratio holds on a busy machine too; the machine's load "
+        f"average at the start was {os.getloadavg()[0]:.2f}",
         "n_envs": {"local": WORKERS * n, "ray": f"{WORKERS} x {n}"},
         "local_env_steps_per_s": local_rate,
         "ray_env_steps_per_s": ray_rate,
