@@ -175,7 +175,7 @@ def test_onnx_export_matches_the_torch_policy(tmp_path):
     folder = tmp_path / "tracker"
     shutil.copytree(policies_dir() / "tracker", folder)
     policy = TrackerPolicy.load(folder)
-    env = gym.make("hsn_sim/Track-v0", future_frames=policy.future_frames, far_frames=policy.far_frames)
+    env = gym.make("hsn_sim/Track-v1", config=policy.task)  # the packaged clips, in the task it was trained for
     obs, _ = env.reset(seed=0)
     recorded = []
     while len(recorded) < 1000:
