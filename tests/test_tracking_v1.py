@@ -272,7 +272,12 @@ def test_a_v1_run_validates_checkpoints_its_sampler_and_resumes(library, tmp_pat
     assert TrackerPolicy.load(milestone).task == config.tracking
     assert json.loads((milestone / "policy.json").read_text())["num_timesteps"] == 384
     loaded.clear()
-    second = run_from_policy(milestone, tmp_path / "elsewhere")
+    saved = (milestone / "training.yml").read_text()
+    assert "lib.npz" in saved and str(tmp_path) not in saved  # no paths of this machine
+    with pytest.raises(FileNotFoundError, match="give --motions/--eval-motions"):
+        run_from_policy(milestone, tmp_path / "elsewhere")
+    library_path = str(tmp_path / "lib.npz")
+    second = run_from_policy(milestone, tmp_path / "elsewhere", library_path, library_path)
     train_tracker(config, resume=str(second), progress_bar=False, timesteps=512)
     with np.load(milestone / "sampling.npz") as f:
         assert np.array_equal(loaded["attempts"], f["attempts"])

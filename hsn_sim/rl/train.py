@@ -350,7 +350,12 @@ def export_run(run: Path, out: Path, checkpoint: tuple[Path, Path]) -> Path:
     folder = export_policy(
         model, stats, out, config, {"source_run": run.name, "source_model": model.name, "num_timesteps": steps}
     )
-    shutil.copyfile(run / "config.yml", folder / "training.yml")
+    # no paths of this machine: the libraries by file name (a resume names them, run_from_policy)
+    for key in ("motions", "eval_motions", "controller_cache", "init_from"):
+        if config.get(key):
+            config[key] = Path(config[key]).name
+    config["log_folder"] = "runs"
+    (folder / "training.yml").write_text(yaml.safe_dump(config, sort_keys=False))
     sampling = run / "checkpoints" / f"rl_model_sampling_{steps}_steps.npz"
     if sampling.is_file():
         shutil.copyfile(sampling, folder / "sampling.npz")

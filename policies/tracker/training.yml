@@ -1,5 +1,5 @@
-motions: /work/runs/libraries/v1_train_gen.npz
-eval_motions: /work/runs/libraries/v1_validation.npz
+motions: v1_train_gen.npz
+eval_motions: v1_validation.npz
 env_id: hsn_sim/Track-v1
 task:
   physics:
@@ -63,7 +63,7 @@ timesteps: 300000000
 n_envs: 64
 threads: 2
 seed: 0
-log_folder: /work/runs
+log_folder: runs
 learning_rate: 0.0002
 target_kl: 0.1
 n_steps: 64
@@ -81,7 +81,7 @@ far_frames: []
 termination_distance: 0.3
 phase_obs: false
 controller_envs: 0
-controller_cache: /work/cache/hsn_sim
+controller_cache: hsn_sim
 controller_termination: 0.5
 init_from: null
 checkpoint_every: 1000000
