@@ -26,13 +26,8 @@ from hsn_sim.envs.tracking.config import SamplingConfig, TerminationConfig
 from hsn_sim.envs.tracking.motions import ReferenceBank
 from hsn_sim.envs.tracking.references import held, standing_pose
 from hsn_sim.paths import packaged_or_path
+from hsn_sim.rl.libraries import standing_frames
 from hsn_sim.rl.policy import TrackerPolicy
-
-
-def begins_standing(clip, speed: float = 0.1) -> bool:
-    """Its pelvis moves slower than ``speed`` (m/s) over the first 6 frames."""
-    steps = np.linalg.norm(np.diff(clip.body_pos[:6, 0], axis=0), axis=1)
-    return len(steps) == 5 and steps.max() * clip.fps < speed
 
 
 def main() -> None:
@@ -60,7 +55,11 @@ def main() -> None:
     seconds = args.seconds + 1.0 / 30
     if args.library:
         library = MotionLibrary.load(args.library)
-        picks = [args.clip] if args.clip is not None else [i for i, c in enumerate(library.clips) if begins_standing(c)]
+        picks = (
+            [args.clip]
+            if args.clip is not None
+            else [i for i, c in enumerate(library.clips) if 0 in standing_frames(c.body_pos[:, 0], c.fps)]
+        )
         picks = picks[: args.episodes]
         clips = [held(library.clips[k].qpos[0], seconds, name=library.clips[k].name) for k in picks]
         source = f"frame 0 of {len(clips)} clip(s) of {args.library} that begin standing"

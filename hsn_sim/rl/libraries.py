@@ -49,12 +49,11 @@ def select_clips(dataset, which: str, groups: tuple[str, ...] | None = None, tra
     return picks
 
 
-def standing_frames(motion) -> list[int]:
-    """Which of the first and last frames of a motion are standing still."""
-    root = motion.positions[:, 0]
+def standing_frames(root: np.ndarray, fps: float) -> list[int]:
+    """Which of the first and last frames of a pelvis track (T, 3) are standing still."""
     out = []
     for frame, span in ((0, root[:6]), (len(root) - 1, root[-6:])):
-        if len(span) == 6 and np.linalg.norm(np.diff(span, axis=0), axis=1).max() * motion.fps < STANDING_SPEED:
+        if len(span) == 6 and np.linalg.norm(np.diff(span, axis=0), axis=1).max() * fps < STANDING_SPEED:
             out.append(frame)
     return out
 
@@ -95,7 +94,7 @@ def build_tracker_library(
             motion = motion.unrolled(int(LOOP_SECONDS * motion.fps))
         ref = ReferenceTrajectory.from_motion(motion, ik)
         clips.append(make_clip(ref, ds.clips[i].id, ik.humanoid))
-        still += [(len(clips) - 1, f) for f in standing_frames(motion)]
+        still += [(len(clips) - 1, f) for f in standing_frames(motion.positions[:, 0], motion.fps)]
     if standing and still:
         chosen = np.linspace(0, len(still) - 1, min(standing, len(still))).round().astype(int)
         for k in chosen:

@@ -153,8 +153,6 @@ class TrackingConfig:
 
 
 def _build(cls, data, where: str):
-    if not dataclasses.is_dataclass(cls):
-        return tuple(_tupled(v) for v in data) if isinstance(data, list) else data
     if not isinstance(data, dict):
         raise ValueError(f"{where}: expected a mapping, got {data!r}")
     fields = {f.name: f for f in dataclasses.fields(cls)}

@@ -172,10 +172,6 @@ class TrackingEnv(gym.Env):
             self.render()
         return b.observe()[0], float(out["reward"][0]), terminated, truncated, info
 
-    @property
-    def body_pos(self) -> np.ndarray:
-        return self.batch.xpos[0, 1:]
-
     def render(self):
         if self.render_mode is None:
             return None

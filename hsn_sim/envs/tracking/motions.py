@@ -78,6 +78,7 @@ class StartSampler:
         self.bin_count = np.array(count)
         self.clip_first_bin = np.searchsorted(self.bin_clip, np.arange(len(bank)))
         per_clip = np.bincount(self.bin_clip, minlength=len(bank))
+        self.clip_last_bin = self.clip_first_bin + per_clip - 1
         base = bank.weights[self.bin_clip] / per_clip[self.bin_clip]
         if base.sum() <= 0:
             raise ValueError("every clip has weight 0")
@@ -91,8 +92,7 @@ class StartSampler:
         return len(self.base)
 
     def bin_of(self, clip: int, frame: int) -> int:
-        b = self.clip_first_bin[clip] + frame // self.bin_frames
-        return int(min(b, self.clip_first_bin[clip] + np.sum(self.bin_clip == clip) - 1))
+        return int(min(self.clip_first_bin[clip] + frame // self.bin_frames, self.clip_last_bin[clip]))
 
     def probabilities(self) -> np.ndarray:
         return self._p
