@@ -285,6 +285,25 @@ def test_a_v1_run_validates_checkpoints_its_sampler_and_resumes(library, tmp_pat
     assert len((second / "validation.csv").read_text().splitlines()) == 5  # the curve goes on
 
 
+def test_a_resume_goes_on_at_a_changed_learning_rate_and_logs_it(tmp_path):
+    import argparse
+
+    import yaml
+
+    from hsn_sim.commands.tracker import _change_run_settings
+    from hsn_sim.rl.train import learning_rate_schedule, saved_config
+
+    run = tmp_path / "Track-v1_1"
+    run.mkdir()
+    (run / "config.yml").write_text(yaml.safe_dump({"motions": "a.npz", "learning_rate": 2e-4, "timesteps": 100}))
+    args = argparse.Namespace(motions=None, eval_motions=None, learning_rate=1e-4, ray=None, ray_workers=None)
+    _change_run_settings(run, args, tmp_path, tmp_path)
+    config = saved_config(run, None)
+    assert config.learning_rate == 1e-4 and config.motions == "a.npz"
+    assert learning_rate_schedule(config)(0.5) == pytest.approx(0.5e-4)
+    assert "'learning_rate': 0.0001" in (run / "changes.log").read_text()
+
+
 def test_restoring_a_saved_state_replays_exactly_and_forgets_later_warnings(library):
     from hsn_sim.envs.tracking.batch import TrackingBatch
 

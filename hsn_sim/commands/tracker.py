@@ -47,9 +47,9 @@ def _library_path(spec: str, split: str, log_folder: Path, cache: Path) -> str:
     return str(out)
 
 
-def _change_run_libraries(run: Path, args, log_folder: Path, cache: Path) -> None:
-    """A resumed run continues on other libraries or another Ray cluster (config.yml updated; the change
-    logged in changes.log)."""
+def _change_run_settings(run: Path, args, log_folder: Path, cache: Path) -> None:
+    """A resumed run continues on other libraries, at another learning rate or on another Ray cluster
+    (config.yml updated; the change logged in changes.log)."""
     import time
 
     import yaml
@@ -60,6 +60,8 @@ def _change_run_libraries(run: Path, args, log_folder: Path, cache: Path) -> Non
         changed["motions"] = _library_path(args.motions, "train", log_folder, cache)
     if args.eval_motions:
         changed["eval_motions"] = _library_path(args.eval_motions, "held_out", log_folder, cache)
+    if args.learning_rate:
+        changed["learning_rate"] = args.learning_rate
     if args.ray:
         changed.update(ray=args.ray, **({"ray_workers": args.ray_workers} if args.ray_workers else {}))
     (run / "config.yml").write_text(yaml.safe_dump({**saved, **changed}, sort_keys=False))
@@ -112,8 +114,8 @@ def cmd_train_tracker(args) -> int:
         motions_path = _library_path(args.motions, "train", log_folder, cache) if args.motions else None
         eval_path = _library_path(args.eval_motions, "held_out", log_folder, cache) if args.eval_motions else None
         resume = str(run_from_policy(Path(resume), log_folder, motions_path, eval_path))
-    if resume and (args.motions or args.eval_motions or args.ray):
-        _change_run_libraries(Path(resume), args, log_folder, cache)
+    if resume and (args.motions or args.eval_motions or args.learning_rate or args.ray):
+        _change_run_settings(Path(resume), args, log_folder, cache)
     run = train_tracker(config, resume=resume, timesteps=args.timesteps)
     print(f"run folder: {run}")
     return 0
@@ -274,7 +276,8 @@ def add_parsers(train, evaluate, export) -> None:
     p.add_argument("--cache", help=f"dataset cache (default: ${CACHE_ENV} or the user cache folder)")
     p.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     p.add_argument(
-        "--learning-rate", type=float, help="PPO's initial learning rate, decaying linearly (default: TrackerConfig's)"
+        "--learning-rate", type=float, help="PPO's initial learning rate, decaying linearly (default: TrackerConfig's; with --resume the run "
+        "goes on at this rate)"
     )
     p.add_argument("--phase", action="store_true", help="DeepMimic's one-clip mode: the clip's phase is observed")
     p.add_argument(
