@@ -158,17 +158,30 @@ def test_pushes_move_the_character_and_are_counted(generator):
         Pushes(0, force=-1.0)
 
 
-def test_the_environment_takes_its_reference_through_one_method():
+@pytest.mark.parametrize("version", ["v0", "v1"])
+def test_the_environment_takes_its_reference_through_one_method(version):
     from hsn_sim.envs.library import MotionLibrary
-    from hsn_sim.envs.track import TrackingEnv
+    from hsn_sim.envs.track import TrackingEnv as TrackingEnvV0
+    from hsn_sim.envs.tracking import TrackingEnv
     from hsn_sim.envs.tracking.references import held, standing_pose
 
     clip = held(standing_pose(), 2.0)
-    env = TrackingEnv(MotionLibrary([clip]), termination_distance=np.inf)
+    env = TrackingEnvV0(MotionLibrary([clip]), termination_distance=np.inf) if version == "v0" else TrackingEnv(MotionLibrary([clip]))
     env.reset(options={"clip": 0, "frame": 10})
     longer = held(standing_pose(), 3.0)
     env.set_reference(longer, dropped=4)
-    assert env.library.clips[0] is longer and env.frame == 6
+    assert env.frame == 6
+    if version == "v0":
+        assert env.library.clips[0] is longer
+    else:  # the bank reads the clip's own arrays: a shift in place handed over again is what is tracked
+        assert env.batch.bank.qpos is longer.qpos and env.batch.bank.length(0) == 90
+        before = env.batch.observe()[0]
+        longer.body_pos[7:, :, 0] += 1.0  # the next reference frame, a metre ahead
+        env.set_reference(longer)
+        moved = env.batch.observe()[0]
+        # the first reference block's "reference minus simulated" positions (its second 63 inputs) grow by 1 m in x
+        first = 313 + 63
+        assert np.allclose((moved - before)[first : first + 63 : 3], 1.0, atol=1e-5)
     with pytest.raises(ValueError, match="dropped 7 frames"):
         env.set_reference(longer, dropped=7)
 

@@ -318,12 +318,16 @@ def test_restoring_a_saved_state_replays_exactly_and_forgets_later_warnings(libr
     assert batch.physics_error[0] is None
 
 
-def test_the_controller_refuses_a_track_v1_policy(library, tmp_path):
-    """Its observation has Track-v0's size, but the controller's loop steps physics at 240 Hz."""
+def test_the_controller_steps_a_track_v1_policy_in_its_own_task(library, tmp_path):
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
+    from hsn_sim.controller import Controller, ControllerConfig
     from hsn_sim.controller.setup import controller_policy
+    from hsn_sim.envs.tracking import TrackingEnv
+    from hsn_sim.generator.hierarchical import HierarchicalGenerator
+    from hsn_sim.generator.interp import InterpConfig, InterpModel, Interpolator
+    from hsn_sim.generator.search import packaged_bank
     from hsn_sim.rl.policy import export_policy
     from hsn_sim.rl.train import TrackerConfig
 
@@ -331,5 +335,13 @@ def test_the_controller_refuses_a_track_v1_policy(library, tmp_path):
     PPO("MlpPolicy", venv, n_steps=8, batch_size=16, policy_kwargs={"net_arch": [8]}).save(tmp_path / "m.zip")
     venv.save(str(tmp_path / "v.pkl"))
     folder = export_policy(tmp_path / "m.zip", tmp_path / "v.pkl", tmp_path / "p", dataclasses.asdict(TrackerConfig(motions="")))
-    with pytest.raises(ValueError, match="a Track-v1 policy; the controller's loop runs Track-v0"):
-        controller_policy(str(folder))
+    policy = controller_policy(str(folder))
+    generator = HierarchicalGenerator(packaged_bank(), InterpModel(Interpolator(InterpConfig())))
+    c = Controller(generator, policy, goals=[[2.0, 0.0]], duration=5.0, config=ControllerConfig(rewind_seconds=0.0))
+    assert isinstance(c.env, TrackingEnv)
+    assert c.env.config.physics.physics_hz == policy.task.physics.physics_hz == 120
+    assert c.env.config.termination.distance == np.inf and c.env.config.perturbation.push_interval == (0.0, 0.0)
+    for _ in range(5):
+        c.step()
+    # what the environment tracks is the buffer's clip, frame for frame
+    assert c.env.batch.bank.qpos is c.buffer.clip.qpos and c.env.frame == c.frame == 5

@@ -8,8 +8,9 @@ so memory stays flat however long a run lasts. Frames are counted from the run's
 (``trimmed`` of them dropped so far).
 
 The environment gets every new version of the clip through one method, ``set_reference(clip,
-dropped)`` (:class:`ReferenceTarget`); the buffer never writes into the environment's library. Track-v0
-(:class:`hsn_sim.envs.track.TrackingEnv`) has that method; a Track-v1 environment with it plugs in the same way.
+dropped)`` (:class:`ReferenceTarget`), also after the frames ahead were moved in place; the buffer
+never writes into the environment's library. Track-v0 (:class:`hsn_sim.envs.track.TrackingEnv`) and
+Track-v1 (:class:`hsn_sim.envs.tracking.TrackingEnv`) have that method.
 """
 
 from __future__ import annotations
@@ -103,13 +104,14 @@ class ReferenceBuffer:
         return cut
 
     def shift_from(self, first: int, sx: float, sy: float) -> None:
-        """Move the frames from ``first`` on horizontally (the clip in place: the environment reads the same arrays)."""
+        """Move the frames from ``first`` on horizontally (the arrays in place, handed over again)."""
         ahead = slice(first, None)
         # one scalar per axis: numpy adds a length-2 vector over a strided last axis several times slower
         for axis, shift in ((0, sx), (1, sy)):
             self.clip.qpos[ahead, axis] += shift
             self.clip.body_pos[ahead, :, axis] += shift
             self.positions[ahead, :, axis] += shift
+        self._set_clip(self.clip)
 
     def recentre(self, qpos: np.ndarray, frame: int, rate: float, dead_zone: float) -> tuple[int, float, float] | None:
         """Carry the reference ahead of ``frame`` towards the character's horizontal position, so that a

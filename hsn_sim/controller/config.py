@@ -32,6 +32,7 @@ class ZeroPolicy:
 
     future_frames = 2
     far_frames = ()
+    task = None  # tracks in Track-v0's environment
 
     def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
         return np.zeros(35, dtype=np.float32)

@@ -4,8 +4,8 @@ Each 30 Hz step the controller keeps the reference buffer (:mod:`~hsn_sim.contro
 ``lookahead`` seconds ahead of the playhead with the planner's plans (:mod:`~hsn_sim.controller.planner`:
 towards the next goal of the queue, :mod:`~hsn_sim.controller.goals`, or into standing when none is
 left), asks the policy for an action on the tracker's observation and advances the physics by one
-control step through :class:`hsn_sim.envs.track.TrackingEnv`, which reads the buffer through its one
-``set_reference``. New goals may arrive at any time (:meth:`Controller.set_goals`): the buffer is cut a
+control step through the tracking environment its policy was trained in
+(:mod:`~hsn_sim.controller.tracker`), which reads the buffer through its one ``set_reference``. New goals may arrive at any time (:meth:`Controller.set_goals`): the buffer is cut a
 few frames after the playhead (the frames the policy already looks at stay) and replanned from there.
 A fall is undone by the rewinder (:mod:`~hsn_sim.controller.rewinder`) when the controller has a
 policy of its own; in training (:mod:`hsn_sim.controller.env`) the falls are what the policy learns
@@ -25,8 +25,8 @@ from hsn_sim.controller.log import ControllerLog, fixed_mmap_threshold
 from hsn_sim.controller.planner import Planner
 from hsn_sim.controller.rewinder import Rewinder
 from hsn_sim.controller.run import run
-from hsn_sim.envs.library import MotionLibrary
-from hsn_sim.envs.track import CONTROL_HZ, TrackingEnv
+from hsn_sim.controller.tracker import tracking_env
+from hsn_sim.envs.track import CONTROL_HZ
 from hsn_sim.generator.hierarchical import HierarchicalGenerator
 from hsn_sim.motion import Motion, facing_directions
 from hsn_sim.sim.model import load_humanoid
@@ -69,14 +69,7 @@ class Controller:
         self.buffer = ReferenceBuffer(positions, self.humanoid, cfg.refine_ik)
         self.log = ControllerLog()
         self.ended = "time_out"  # why the last run ended (see the summary)
-        self.env = TrackingEnv(
-            MotionLibrary([self.buffer.clip]),
-            future_frames=self.future_frames,
-            far_frames=far_frames,
-            termination_distance=np.inf,
-            failure_weighted=False,
-        )
-        self.env.steps_after_termination = True  # a fall kept stays on screen, or is reset onto the reference
+        self.env = tracking_env(policy, self.buffer.clip, self.future_frames, far_frames)
         self.buffer.attach(self.env)
         self.frame = 0
         _ = generator.bank.entry_features, generator.bank.root_tracks  # built once, before planning is timed

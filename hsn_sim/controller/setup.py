@@ -35,20 +35,15 @@ def controller_generator(cache: Path, style_model=None, excluded_styles: tuple[s
 
 
 def controller_policy(spec: str | None = None):
-    """The tracker: a policy folder or packaged name (default: CONTROLLER_POLICY), or 'zero' (PD on the reference)."""
+    """The tracker: a policy folder or packaged name (default: CONTROLLER_POLICY), Track-v0 or Track-v1 (the
+    controller steps the environment it was trained in), or 'zero' (PD on the reference)."""
     from hsn_sim.controller.config import ZeroPolicy
     from hsn_sim.paths import packaged_or_path
     from hsn_sim.rl.policy import TrackerPolicy
 
     if spec == "zero":
         return ZeroPolicy()
-    policy = TrackerPolicy.load(packaged_or_path(spec or CONTROLLER_POLICY))
-    if policy.task is not None:  # same observation size, other physics rate: it would run, wrongly
-        raise ValueError(
-            f"{policy.path}: a Track-v1 policy; the controller's loop runs Track-v0 (240 Hz physics), so it takes "
-            f"Track-v0 policies such as {CONTROLLER_POLICY!r}"
-        )
-    return policy
+    return TrackerPolicy.load(packaged_or_path(spec or CONTROLLER_POLICY))
 
 
 def excluded_styles_arg(text: str) -> tuple[str, ...]:

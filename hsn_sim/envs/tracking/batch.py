@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -24,6 +25,17 @@ from hsn_sim.envs.tracking.state import SimState
 from hsn_sim.sim.model import load_humanoid
 
 PHYSICS_STATE = mujoco.mjtState.mjSTATE_INTEGRATION  # all that mj_step reads
+
+
+@dataclass(frozen=True)
+class EnvState:
+    """One environment's state as the next step depends on it (rewinding); the bank is not part of it."""
+
+    physics: np.ndarray
+    clip: int
+    frame: int
+    warnings: np.ndarray  # MuJoCo's own counters (data.warning.number), restored with the state
+    ended: str | None = None  # why the episode ended, for the gymnasium env
 
 
 def _is_index(value) -> bool:
@@ -88,6 +100,22 @@ class TrackingBatch:
         self.warnings = np.zeros(n, int)
         self.warning_numbers = np.zeros((n, self.datas[0].warning.number.shape[0]), int)
         self.physics_error: list[str | None] = [None] * n
+
+    def set_bank(self, bank: ReferenceBank, frames_dropped: int = 0) -> None:
+        """Track ``bank`` from now on, each environment on the same clip index, its frame moved back by
+        ``frames_dropped`` (cut from the clips' fronts); the start sampler begins afresh."""
+        if len(bank) != len(self.bank):
+            raise ValueError(f"the new bank has {len(bank)} clips, the old one {len(self.bank)}: the clip indices must stay")
+        frame = self.frame - frames_dropped
+        last = bank.last[self.clip] - bank.start[self.clip]
+        bad = np.flatnonzero((frame < 0) | (frame > last))
+        if len(bad):
+            i = int(bad[0])
+            raise ValueError(f"environment {i}: frame {int(frame[i])} lies outside its new clip of {int(last[i]) + 1} frames")
+        self.bank = bank
+        self.sampler = StartSampler(bank, self.config.sampling, self.config.physics.control_hz)
+        self.frame = frame
+        self.start_frame = np.maximum(self.start_frame - frames_dropped, 0)
 
     # --- episodes ---
     def reset_env(self, i: int, clip: int | None = None, frame: int | None = None) -> None:
@@ -288,20 +316,18 @@ class TrackingBatch:
         return obs
 
     # --- state (rewinding) ---
-    def save_state(self, i: int) -> tuple:
+    def save_state(self, i: int) -> EnvState:
         physics = np.empty(mujoco.mj_stateSize(self.models[i], PHYSICS_STATE))
         mujoco.mj_getState(self.models[i], self.datas[i], physics, PHYSICS_STATE)
-        warning_numbers = self.datas[i].warning.number.copy()
-        return physics, int(self.clip[i]), int(self.frame[i]), warning_numbers
+        return EnvState(physics, int(self.clip[i]), int(self.frame[i]), self.datas[i].warning.number.copy())
 
-    def restore_state(self, i: int, state: tuple) -> None:
-        physics, clip, frame, warning_numbers = state
+    def restore_state(self, i: int, state: EnvState) -> None:
         m, d = self.models[i], self.datas[i]
-        mujoco.mj_setState(m, d, physics, PHYSICS_STATE)
-        d.warning.number[:] = warning_numbers  # MuJoCo's own counters too, or an old warning reads as new
+        mujoco.mj_setState(m, d, state.physics, PHYSICS_STATE)
+        d.warning.number[:] = state.warnings  # MuJoCo's own counters too, or an old warning reads as new
         mujoco.mj_forward(m, d)
-        self.clip[i], self.frame[i] = clip, frame
-        self.warnings[i] = int(warning_numbers.sum())
+        self.clip[i], self.frame[i] = state.clip, state.frame
+        self.warnings[i] = int(state.warnings.sum())
         self.physics_error[i] = None
         self._gather(i)
 

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import warnings
+from dataclasses import replace
 
 import gymnasium as gym
 import numpy as np
 
-from hsn_sim.envs.library import MotionLibrary
-from hsn_sim.envs.tracking.batch import TrackingBatch
+from hsn_sim.envs.library import Clip, MotionLibrary
+from hsn_sim.envs.tracking.batch import EnvState, TrackingBatch
 from hsn_sim.envs.tracking.config import DEFAULT_CONFIG, TrackingConfig
 from hsn_sim.envs.tracking.motions import ReferenceBank
 from hsn_sim.envs.tracking.vec_env import spaces
@@ -95,6 +96,7 @@ class TrackingEnv(gym.Env):
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
+    steps_after_termination = False  # True: a caller that keeps a fallen character going says so (no warning)
 
     def __init__(
         self,
@@ -148,7 +150,7 @@ class TrackingEnv(gym.Env):
             raise ValueError(f"action has shape {action.shape}, expected {self.action_space.shape}")
         if self._done == "the reference ended":
             raise RuntimeError("step() after the reference ended: call reset()")
-        if self._done is not None and not self._warned:
+        if self._done is not None and not self._warned and not self.steps_after_termination:
             warnings.warn(f"step() after the episode ended ({self._done}); call reset()", stacklevel=2)
             self._warned = True
         out = self.batch.step(action[None])
@@ -171,6 +173,32 @@ class TrackingEnv(gym.Env):
         if self.render_mode == "human":
             self.render()
         return b.observe()[0], float(out["reward"][0]), terminated, truncated, info
+
+    @property
+    def frame(self) -> int:
+        """The reference frame tracked (of the episode's clip)."""
+        return int(self.batch.frame[0])
+
+    def set_reference(self, clip: Clip, dropped: int = 0) -> None:
+        """Track ``clip`` from now on in place of the episode's one: a reference that changes while it is
+        tracked (the controller's grows ahead, is cut for new goals, drops old frames and is moved towards
+        the character). ``dropped``: frames cut from its front since the last call (the frame tracked moves
+        back by as many). The environment reads the clip's arrays from then on, without a copy."""
+        if len(self.batch.bank) != 1:
+            raise ValueError(f"set_reference replaces a one-clip library; this one has {len(self.batch.bank)} clips")
+        if not 0 <= dropped <= self.frame:
+            raise ValueError(f"dropped {dropped} frames: give 0 to the frame tracked ({self.frame})")
+        self.batch.set_bank(ReferenceBank.of_clip(clip, self.config.physics.control_hz), dropped)
+
+    def save_state(self) -> EnvState:
+        """Everything the next step depends on besides the reference (the controller rewinds with it)."""
+        return replace(self.batch.save_state(0), ended=self._done)
+
+    def restore_state(self, state: EnvState) -> None:
+        """Back to a saved state, MuJoCo's warning counters included (else every later step would report the
+        warning of the step undone again)."""
+        self.batch.restore_state(0, state)
+        self._done, self._warned = state.ended, False
 
     def render(self):
         if self.render_mode is None:

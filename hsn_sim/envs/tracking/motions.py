@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hsn_sim.envs.library import MotionLibrary
+from hsn_sim.envs.library import Clip, MotionLibrary
 from hsn_sim.envs.tracking.config import SamplingConfig
 from hsn_sim.envs.tracking.state import RefFrame
 
@@ -14,29 +14,39 @@ MIN_FRAMES_LEFT = 2  # an episode starts at least this many frames before its cl
 
 
 class ReferenceBank:
-    """Every clip of a :class:`MotionLibrary` concatenated; frame ``g`` of the bank is frame
-    ``g - start[k]`` of clip ``k``."""
+    """Every clip of a :class:`MotionLibrary` concatenated (one clip: its own arrays); frame ``g`` of the
+    bank is frame ``g - start[k]`` of clip ``k``. Read only."""
 
     def __init__(self, library: MotionLibrary, control_hz: int):
-        for clip in library.clips:
+        self._fill(library.clips, library.weights.copy(), control_hz)
+
+    @classmethod
+    def of_clip(cls, clip: Clip, control_hz: int) -> ReferenceBank:
+        """A bank of one clip that reads the clip's own arrays (no copy): the controller hands its growing
+        reference over at every change."""
+        bank = cls.__new__(cls)
+        bank._fill([clip], np.ones(1), control_hz)
+        return bank
+
+    def _fill(self, clips: list[Clip], weights: np.ndarray, control_hz: int) -> None:
+        for clip in clips:
             if abs(clip.fps - control_hz) > 1e-6:
                 raise ValueError(f"clip {clip.name!r} runs at {clip.fps} fps; the environment acts at {control_hz} Hz")
-        clips = library.clips
         self.names = [c.name for c in clips]
-        self.weights = library.weights.copy()
+        self.weights = weights
         lengths = np.array([len(c) for c in clips])
         if np.any(lengths < 2):
             raise ValueError(f"clip {self.names[int(np.argmin(lengths))]!r} has fewer than 2 frames")
         self.start = np.concatenate([[0], np.cumsum(lengths)[:-1]])
         self.last = self.start + lengths - 1
-        self.clip_of = np.repeat(np.arange(len(clips)), lengths)
-        qpos = np.concatenate([c.qpos for c in clips])
-        qvel = np.concatenate([c.qvel for c in clips])
-        self.qpos, self.qvel = qpos, qvel
-        self.body_pos = np.concatenate([c.body_pos for c in clips])
-        self.body_rot = np.concatenate([c.body_rot for c in clips])
-        self.body_vel = np.concatenate([c.body_vel for c in clips])
-        self.com_vel = np.concatenate([c.com_vel for c in clips])
+
+        def joined(field: str) -> np.ndarray:
+            arrays = [getattr(c, field) for c in clips]
+            return arrays[0] if len(arrays) == 1 else np.concatenate(arrays)
+
+        self.qpos, self.qvel = joined("qpos"), joined("qvel")
+        self.body_pos, self.body_rot = joined("body_pos"), joined("body_rot")
+        self.body_vel, self.com_vel = joined("body_vel"), joined("com_vel")
 
     def __len__(self) -> int:
         return len(self.names)
