@@ -77,6 +77,8 @@ def test_after_the_last_goal_the_reference_stops_and_holds_still(generator, stan
     n = generator.interp.frames  # the stop: n - 2 frames of transition, then the pose, a steady stop's distance on
     end, before = plan[still - n + 1, 0, :2], plan[still - n, 0, :2]
     np.testing.assert_allclose(plan[still, 0, :2], end + 0.5 * (end - before) * (n - 1), atol=1e-9)
+    walking = pelvis_speed(plan[still - n - 60 : still - n - 30]).mean()
+    assert np.linalg.norm(end - before) * 30 < 0.5 * walking  # the walk slowed down before the stop
     assert pelvis_speed(reference[-30:]).max() == 0.0  # what the character tracked in its last second
 
 
@@ -90,6 +92,22 @@ def test_a_new_goal_starts_walking_from_standing(generator, stand_height):
     speed = pelvis_speed(plan)
     assert speed[0] < 0.2 and speed.max() > 0.5  # from rest into a walk
     assert np.linalg.norm(plan[:, 0, :2] - [2.0, 1.0], axis=1).min() < 0.5
+
+
+def test_a_start_from_rest_speeds_up_and_a_stop_slows_down_over_the_ramp():
+    from hsn_sim.controller.planner import eased, ramp_phases, resampled
+
+    # floor 0.5 over 4 frames: speeds 0.5, 0.625, 0.75, 0.875 (sum 2.75), scaled to end on frame 3
+    expected = np.r_[np.array([0.0, 0.5, 1.125, 1.875, 2.75]) * 3 / 2.75, np.arange(4.0, 10.0)]
+    np.testing.assert_allclose(ramp_phases(10, ramp=4, floor=0.5), expected)
+    line = np.arange(10.0)[:, None, None] * np.ones((1, 21, 3))  # a pelvis moving 1 m per frame
+    np.testing.assert_allclose(resampled(line, expected)[:, 0, 0], expected)
+    walk = np.arange(100.0)[:, None, None] * np.ones((1, 21, 3))
+    both = eased(walk, start=True, stop=True)[:, 0, 0]
+    assert both[0] == 0.0 and both[-1] == 99.0  # the whole motion, played from its first frame to its last
+    steps = np.diff(both)
+    assert steps[0] == pytest.approx(0.2, rel=0.1) and steps[-1] == pytest.approx(0.2, rel=0.1)  # RAMP_FLOOR
+    assert np.allclose(steps[40:-40], 1.0) and len(both) > 100  # full speed between, the ramps take longer
 
 
 def test_a_scenario_starts_standing_and_the_same_seed_gives_the_same_run(generator, stand_height):

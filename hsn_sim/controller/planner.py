@@ -27,6 +27,35 @@ from hsn_sim.motion import Motion, facing_directions, rotation_z
 from hsn_sim.sim.model import Humanoid
 
 PLAN_REACH = 6.0  # m: a farther goal is planned towards in legs of this length (bounds a plan's latency)
+RAMP_FRAMES = 30  # frames over which a start from rest speeds up, and a stop slows down (real gait takes ~2 steps)
+RAMP_FLOOR = 0.2  # playback speed a start's ramp begins at and a stop's ends at
+
+
+def ramp_phases(frames: int, ramp: int = RAMP_FRAMES, floor: float = RAMP_FLOOR) -> np.ndarray:
+    """Where each output frame samples a motion of ``frames`` frames (fractional frame indices) when its
+    playback speeds up linearly from ``floor`` to full speed over ``ramp`` output frames: the motion is
+    played whole, its first ``ramp`` output frames slowed (scaled so that the ramp ends on a whole frame)."""
+    speeds = floor + (1.0 - floor) * np.arange(ramp) / ramp
+    slowed = np.concatenate([[0.0], np.cumsum(speeds)])
+    covered = min(max(round(slowed[-1]), 1), frames - 1)
+    slowed *= covered / slowed[-1]
+    return np.concatenate([slowed, np.arange(covered + 1, frames, dtype=float)])
+
+
+def resampled(positions: np.ndarray, phases: np.ndarray) -> np.ndarray:
+    """Frames of ``positions`` at fractional frame indices (linear between neighbours)."""
+    low = np.minimum(np.floor(phases).astype(int), len(positions) - 2)
+    w = (phases - low)[:, None, None]
+    return (1.0 - w) * positions[low] + w * positions[low + 1]
+
+
+def eased(positions: np.ndarray, start: bool, stop: bool) -> np.ndarray:
+    """The motion with its start sped up from rest and/or its end slowed towards rest (:func:`ramp_phases`)."""
+    if start:
+        positions = resampled(positions, ramp_phases(len(positions)))
+    if stop:
+        positions = resampled(positions[::-1], ramp_phases(len(positions)))[::-1]
+    return positions
 
 
 def standing_pose(humanoid: Humanoid) -> np.ndarray:
@@ -77,7 +106,8 @@ class Planner:
                 style=self.style,
                 seed=int(self.rng.integers(2**31)),
             )
-            buffer.append(plan.positions[1:])  # its first frame is the state it started from
+            positions = eased(plan.positions, start=buffer.at_rest, stop=last_leg and goals.planned + 1 == len(goals))
+            buffer.append(positions[1:])  # its first frame is the state it started from
             goals.planned += last_leg
             if goals.planned == len(goals):
                 buffer.append(self.stop(buffer.positions[-2:]))
