@@ -285,6 +285,17 @@ def test_a_v1_run_validates_checkpoints_its_sampler_and_resumes(library, tmp_pat
     assert len((second / "validation.csv").read_text().splitlines()) == 5  # the curve goes on
 
 
+def test_a_resumed_run_forgets_the_validations_after_its_checkpoint(library, tmp_path):
+    from hsn_sim.rl.train import VALIDATION_FIELDS, TrackerConfig, ValidationCallback
+
+    rows = [f"{s},{w},{r},100.0,0.0,64" for s, w, r in ((100, 10.0, 0.5), (200, 20.0, 0.6), (300, 30.0, 0.9))]
+    (tmp_path / "validation.csv").write_text("\n".join([",".join(VALIDATION_FIELDS), *rows]) + "\n")
+    callback = ValidationCallback(library, TrackerConfig(motions=""), tmp_path, resumed_at=200)
+    kept = (tmp_path / "validation.csv").read_text().splitlines()
+    assert [r.split(",")[0] for r in kept[1:]] == ["100", "200"]  # 300 is taken again from the checkpoint at 200
+    assert callback.best == (0.6, -100.0) and callback.wall_offset == 20.0
+
+
 def test_a_resume_goes_on_at_a_changed_learning_rate_and_logs_it(tmp_path):
     import argparse
 

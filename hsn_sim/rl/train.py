@@ -430,7 +430,7 @@ def train_tracker(
         save_vecnormalize=True,
     )
     if v1:
-        evaluator = ValidationCallback(eval_library, config, run)
+        evaluator = ValidationCallback(eval_library, config, run, resumed_at=steps_done if resume else None)
     else:
         eval_env = make_vec_env(eval_library, config, config.seed + 1000, 1, min(config.controller_envs, 1), generator)
         eval_env = VecNormalize(eval_env, norm_obs=True, norm_reward=False, training=False)
@@ -501,13 +501,24 @@ class SamplingCheckpoint(CheckpointCallback):
 VALIDATION_FIELDS = ("steps", "wall_seconds", "success_rate", "mean_joint_error_mm", "fall_rate", "episodes")
 
 
+def write_rows(path: Path, rows: list[dict]) -> None:
+    """Replace a CSV file of VALIDATION_FIELDS rows whole (a temporary file renamed over it)."""
+    tmp = path.with_suffix(".csv.tmp")
+    with open(tmp, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=VALIDATION_FIELDS)
+        writer.writeheader()
+        writer.writerows(rows)
+    os.replace(tmp, path)
+
+
 class ValidationCallback(BaseCallback):
     """Every ``eval_every`` steps: the deterministic policy tracks ``validation_clips`` clips of the
     validation library from their first frames (perturbations off); a row of ``validation.csv``,
     TensorBoard's ``eval/`` scalars, and the best model by success rate (then error) kept as
-    ``best_model.zip`` with ``best_vecnormalize.pkl``."""
+    ``best_model.zip`` with ``best_vecnormalize.pkl``. A run resumed at ``resumed_at`` steps forgets the
+    rows after that step (validations of the steps it takes again), so the curve is one line."""
 
-    def __init__(self, library: MotionLibrary, config: TrackerConfig, run: Path):
+    def __init__(self, library: MotionLibrary, config: TrackerConfig, run: Path, resumed_at: int | None = None):
         super().__init__()
         from hsn_sim.envs.tracking.motions import ReferenceBank
 
@@ -523,6 +534,9 @@ class ValidationCallback(BaseCallback):
         if self.csv.is_file():
             with open(self.csv) as f:
                 rows = list(csv.DictReader(f))
+            if resumed_at is not None and any(int(r["steps"]) > resumed_at for r in rows):
+                rows = [r for r in rows if int(r["steps"]) <= resumed_at]
+                write_rows(self.csv, rows)
             if rows:
                 self.best = max((float(r["success_rate"]), -float(r["mean_joint_error_mm"])) for r in rows)
                 self.wall_offset = float(rows[-1]["wall_seconds"])
