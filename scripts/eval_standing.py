@@ -6,7 +6,8 @@ episodes, or as such clips), or with --clip K that clip's first frame for every 
 --library, the model's standing keyframe (which no training clip holds); EPISODES episodes, each from an initial state perturbed as in
 training (hinges +-0.05 rad, velocities +-0.1 rad/s and m/s, floor friction x [0.5, 1.25], masses
 x [0.9, 1.1], the policy's own TrackingConfig.perturbation) without pushes, unless --pushes; the
-time limit lifted to 20 s. Held: no fall and the mean body error never above 0.5 m.
+time limit lifted to 20 s. Held: no fall and the mean body error never above 0.5 m; the episodes
+not held are counted by what ended them (a fall, the error, the physics diverging).
 
 Usage: python scripts/eval_standing.py POLICY [--library LIB.npz [--clip K]] [--episodes 100] [--seconds 20]
        [--pushes] [--json out.json]
@@ -73,9 +74,15 @@ def main() -> None:
     alive = np.ones(args.episodes, bool)
     held_for = np.zeros(args.episodes)
     errors = []
+    ends = {"fell": 0, "drifted": 0, "physics_error": 0}  # why the episodes not held ended
     obs = batch.observe()
     for t in range(steps):
         out = batch.step(policy.act_batch(obs))
+        ending = alive & out["terminated"]
+        broken = np.array([e is not None for e in out["physics_error"]])
+        ends["physics_error"] += int((ending & broken).sum())
+        ends["fell"] += int((ending & out["fell"]).sum())
+        ends["drifted"] += int((ending & out["drifted"] & ~out["fell"]).sum())
         alive &= ~out["terminated"]
         held_for[alive] = (t + 1) / 30
         errors.append(out["body_error"][alive])
@@ -89,6 +96,7 @@ def main() -> None:
         "perturbation": dataclasses.asdict(perturbation),
         "held_share": float(alive.mean()),
         "mean_seconds_held": float(held_for.mean()),
+        "not_held_because": ends,
         "mean_body_error_mm": float(np.concatenate(errors).mean() * 1000),
         "final_pelvis_height_m": float(np.mean(batch.qpos[alive, 2])) if alive.any() else None,
     }
