@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from hsn_sim.controller import Controller, ControllerConfig, ZeroPolicy
-from hsn_sim.controller.planner import standing_pose
+from hsn_sim.controller.planner import Planner, standing_pose
 from hsn_sim.controller.pushes import Pushes
 from hsn_sim.controller.recording import RunRecorder
 from hsn_sim.generator.hierarchical import HierarchicalGenerator
@@ -26,20 +26,46 @@ def generator(dataset):
 
 
 @pytest.fixture(scope="module")
-def stand_height() -> float:
-    return float(standing_pose(load_humanoid())[0, 2])
+def stand_height(generator) -> float:
+    """The pelvis height of the pose the controller stands in (the imported data's)."""
+    return float(Planner(generator, None, 0, load_humanoid()).standing[0, 2])
+
+
+def test_the_controller_stands_as_the_people_of_its_data_stand():
+    from hsn_sim.controller.planner import data_standing_pose
+    from hsn_sim.data.dataset import Dataset
+    from hsn_sim.motion import Motion, rotation_z
+
+    base = standing_pose(load_humanoid())
+
+    def held(pose, heading, xy, frames=20):
+        pose = pose @ rotation_z(heading).T
+        pose[:, :2] += xy
+        return Motion(np.repeat(pose[None], frames, axis=0), 30.0)
+
+    crouched = base.copy()
+    crouched[:, 2] -= 0.3  # farthest from the mean of the three
+    lower = base.copy()
+    lower[:, 2] -= 0.05  # nearest the mean of the three
+    steps = np.repeat(base[None], 20, axis=0)
+    steps[:, :, 0] += np.arange(20)[:, None] * 0.05  # 1.5 m/s: neither end stands still
+    walking = Motion(steps, 30.0)
+    dataset = Dataset.from_motions([held(base, 1.0, (3.0, 4.0)), held(crouched, -2.0, (1.0, 0.0)), held(lower, 0.5, (0, 0)), walking])
+    pose = data_standing_pose(dataset)  # each still clip gives its first and last frame: the mean is 0.117 m down
+    np.testing.assert_allclose(pose, lower, atol=1e-5)  # at the origin, facing +X
+    assert data_standing_pose(Dataset.from_motions([walking])) is None
 
 
 def pelvis_speed(positions: np.ndarray) -> np.ndarray:
     return np.linalg.norm(np.diff(positions[:, 0], axis=0), axis=1) * 30.0
 
 
-def test_the_standing_pose_is_the_models_keyframe_on_the_floor(stand_height):
+def test_the_standing_pose_is_the_models_keyframe_on_the_floor():
     import mujoco
 
     h = load_humanoid()
     pose = standing_pose(h)
-    assert np.allclose(pose[0, :2], 0.0) and 0.85 < stand_height < 1.05
+    assert np.allclose(pose[0, :2], 0.0) and 0.85 < pose[0, 2] < 1.05
     data = mujoco.MjData(h.model)
     data.qpos[:] = h.model.key("stand").qpos
     mujoco.mj_kinematics(h.model, data)
@@ -55,9 +81,19 @@ def test_with_no_goal_the_controller_plans_standing_and_stands(generator, stand_
     tracked = np.array([c.reference_at(k) for k in range(len(c.log.qpos))])
     assert len(tracked) == 60 and np.allclose(tracked[:, 0, 2], stand_height)
     assert pelvis_speed(tracked).max() == 0.0 and summary["underruns"] == 0
-    qpos = np.array(c.log.qpos)  # PD on the standing reference, 2 s: still up, and still
+    qpos = np.array(c.log.qpos)  # PD on the standing reference, 2 s: still up
     assert summary["falls"] == 0 and qpos[:, 2].min() > 0.8
-    assert np.linalg.norm(qpos[-1, :2] - qpos[0, :2]) < 0.1
+
+
+def test_the_shipped_tracker_stands_with_no_goal(generator, stand_height):
+    from hsn_sim.controller.setup import controller_policy
+
+    c = Controller(generator, controller_policy("tracker"), goals=[], seed=0, config=ControllerConfig(rewind_seconds=0.0))
+    summary = c.run(6.0, stop_when_done=False)
+    qpos = np.array(c.log.qpos)
+    assert summary["falls"] == 0 and qpos[:, 2].min() > stand_height - 0.1  # up the whole time
+    assert np.linalg.norm(qpos[-1, :2] - qpos[0, :2]) < 0.15  # where it started
+    assert np.linalg.norm(np.diff(qpos[-30:, :2], axis=0), axis=1).max() * 30 < 0.1  # and still in its last second
 
 
 def test_after_the_last_goal_the_reference_stops_and_holds_still(generator, stand_height):

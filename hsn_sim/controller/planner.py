@@ -13,6 +13,7 @@ new goal starts walking from standing (the generator's start from one pose).
 
 from __future__ import annotations
 
+import functools
 import time
 
 import mujoco
@@ -20,10 +21,12 @@ import numpy as np
 
 from hsn_sim.controller.buffer import ReferenceBuffer
 from hsn_sim.controller.goals import GoalQueue
+from hsn_sim.data.dataset import Dataset
 from hsn_sim.envs.track import CONTROL_HZ
 from hsn_sim.generator.footlock import lock_feet
 from hsn_sim.generator.hierarchical import HierarchicalGenerator
 from hsn_sim.motion import Motion, facing_directions, rotation_z
+from hsn_sim.rl.libraries import standing_frames
 from hsn_sim.sim.model import Humanoid
 
 PLAN_REACH = 6.0  # m: a farther goal is planned towards in legs of this length (bounds a plan's latency)
@@ -70,6 +73,29 @@ def standing_pose(humanoid: Humanoid) -> np.ndarray:
     return pose
 
 
+@functools.lru_cache(maxsize=4)
+def data_standing_pose(dataset: Dataset, split: str = "train") -> np.ndarray | None:
+    """(21, 3) how the people of ``dataset`` stand: of its ``split`` clips' first and last frames that
+    stand still (:func:`hsn_sim.rl.libraries.standing_frames`), the one nearest their mean, at the origin
+    facing +X; None without any. A tracker stands in such frames (87 % of D_R's over 20 s) but not in the
+    model's straight-legged keyframe, which no capture holds (1 %)."""
+    poses = []
+    for i, clip in enumerate(dataset.clips):
+        if clip.split != split or clip.frames < 6:
+            continue
+        ends = dataset.frames(i, np.r_[0:6, clip.frames - 6 : clip.frames])  # the first and the last six
+        for f in standing_frames(np.concatenate([ends[:6, 0], ends[6:, 0]]), clip.fps):
+            pose = ends[0] if f == 0 else ends[-1]
+            fx, fy = facing_directions(pose[None])[0]
+            pose = pose @ rotation_z(-float(np.arctan2(fy, fx))).T
+            pose[:, :2] -= pose[0, :2]
+            poses.append(pose)
+    if not poses:
+        return None
+    poses = np.array(poses)
+    return poses[int(np.argmin(np.linalg.norm(poses - poses.mean(0), axis=(1, 2))))]
+
+
 def placed(pose: np.ndarray, xy: np.ndarray, heading: float) -> np.ndarray:
     """A pose made by :func:`standing_pose`, turned to ``heading`` (radians) with its pelvis over ``xy``."""
     out = pose @ rotation_z(heading).T
@@ -82,7 +108,8 @@ class Planner:
         self.generator = generator
         self.style = style
         self.rng = np.random.default_rng(seed)
-        self.standing = standing_pose(humanoid)
+        from_data = data_standing_pose(generator.bank.dataset)
+        self.standing = standing_pose(humanoid) if from_data is None else from_data
 
     def start_pose(self, goals) -> np.ndarray:
         """(2, 21, 3): standing at the origin, facing the first of ``goals`` (without one: +X)."""

@@ -124,6 +124,11 @@ class Dataset:
                 return i
         raise KeyError(f"no clip {clip_id!r} in the dataset")
 
+    def frames(self, i: int, which) -> np.ndarray:
+        """Frames ``which`` (a slice or indices) of clip ``i``'s joint positions, without reading the rest."""
+        c = self.clips[i]
+        return np.asarray(self._positions[c.meta["array"]][c.offset : c.offset + c.frames][which], dtype=np.float64)
+
     def motion(self, i: int) -> Motion:
         c = self.clips[i]
         positions = np.asarray(self._positions[c.meta["array"]][c.offset : c.offset + c.frames], dtype=np.float64)
