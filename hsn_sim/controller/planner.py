@@ -5,10 +5,13 @@ frames; from rest, its last pose) towards the next goal, and the plan is appende
 is the state it started from, so it is dropped); a goal farther than ``PLAN_REACH`` is planned
 towards in legs of that length, so that no plan takes longer than a few windows' worth of
 generation and IK. Once no goal is left to plan (after the last goal), the plan stops: the
-interpolator makes the transition from the walk into the humanoid's standing pose (the model's
-``stand`` keyframe, turned the way the walk faces and put where a steady stop from the walk's
-speed ends), and the pose is then held. A character without goals (before the first) stands. A
-new goal starts walking from standing (the generator's start from one pose).
+interpolator makes the transition from the walk into the standing pose (how the people of the
+imported data stand, :func:`data_standing_pose`; with no data, the model's ``stand`` keyframe),
+turned the way the walk faces and put where a steady stop from the walk's speed ends, and the pose
+is then held. A character without goals (before the first) stands. A new goal starts walking from
+standing (the generator's start from one pose). The walks of the memory bank are all in stride, so
+a plan from rest is played sped up from ``RAMP_FLOOR`` of its speed over its first ``RAMP_FRAMES``
+frames, and the plan into the stop slowed down the same way (:func:`eased`).
 """
 
 from __future__ import annotations
@@ -93,7 +96,9 @@ def data_standing_pose(dataset: Dataset, split: str = "train") -> np.ndarray | N
     if not poses:
         return None
     poses = np.array(poses)
-    return poses[int(np.argmin(np.linalg.norm(poses - poses.mean(0), axis=(1, 2))))]
+    pose = poses[int(np.argmin(np.linalg.norm(poses - poses.mean(0), axis=(1, 2))))]
+    pose.flags.writeable = False  # cached: shared by every planner of the dataset
+    return pose
 
 
 def placed(pose: np.ndarray, xy: np.ndarray, heading: float) -> np.ndarray:
