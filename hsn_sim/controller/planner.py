@@ -64,16 +64,20 @@ def eased(positions: np.ndarray, start: bool, stop: bool) -> np.ndarray:
     return positions
 
 
+def at_origin(pose: np.ndarray) -> np.ndarray:
+    """A (21, 3) pose turned to face +X with its pelvis over the origin (its height kept)."""
+    fx, fy = facing_directions(pose[None])[0]
+    pose = pose @ rotation_z(-float(np.arctan2(fy, fx))).T
+    pose[:, :2] -= pose[0, :2]
+    return pose
+
+
 def standing_pose(humanoid: Humanoid) -> np.ndarray:
     """(21, 3) joint positions of the model's ``stand`` keyframe: at the origin, facing +X, feet on the floor."""
     data = mujoco.MjData(humanoid.model)
     data.qpos[:] = humanoid.model.key("stand").qpos
     mujoco.mj_kinematics(humanoid.model, data)
-    pose = data.xpos[humanoid.body_ids].copy()
-    fx, fy = facing_directions(pose[None])[0]
-    pose = pose @ rotation_z(-float(np.arctan2(fy, fx))).T
-    pose[:, :2] -= pose[0, :2]
-    return pose
+    return at_origin(data.xpos[humanoid.body_ids].copy())
 
 
 @functools.lru_cache(maxsize=4)
@@ -87,12 +91,8 @@ def data_standing_pose(dataset: Dataset, split: str = "train") -> np.ndarray | N
         if clip.split != split or clip.frames < 6:
             continue
         ends = dataset.frames(i, np.r_[0:6, clip.frames - 6 : clip.frames])  # the first and the last six
-        for f in standing_frames(np.concatenate([ends[:6, 0], ends[6:, 0]]), clip.fps):
-            pose = ends[0] if f == 0 else ends[-1]
-            fx, fy = facing_directions(pose[None])[0]
-            pose = pose @ rotation_z(-float(np.arctan2(fy, fx))).T
-            pose[:, :2] -= pose[0, :2]
-            poses.append(pose)
+        for f in standing_frames(ends[:, 0], clip.fps):
+            poses.append(at_origin(ends[0] if f == 0 else ends[-1]))
     if not poses:
         return None
     poses = np.array(poses)
