@@ -1,4 +1,4 @@
-motions: v1_train_gen.npz
+motions: v1_train_ctrl.npz
 eval_motions: v1_validation.npz
 env_id: hsn_sim/Track-v1
 task:
@@ -64,7 +64,7 @@ n_envs: 64
 threads: 2
 seed: 0
 log_folder: runs
-learning_rate: 0.0002
+learning_rate: 0.0001
 target_kl: 0.1
 n_steps: 64
 batch_size: 2048
@@ -89,3 +89,5 @@ eval_every: 500000
 eval_episodes: 10
 validation_clips: 64
 device: cpu
+ray: null
+ray_workers: 1
