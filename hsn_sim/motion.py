@@ -79,6 +79,13 @@ def sole_points(positions: np.ndarray, skeleton: Skeleton | None = None) -> np.n
     return out
 
 
+def contacts_of_soles(sole: np.ndarray, sole_velocity: np.ndarray) -> np.ndarray:
+    """(..., 4) bool of sole points (..., 4, 3) and their velocities: on the ground when below
+    CONTACT_HEIGHT and horizontally slower than CONTACT_SPEED."""
+    speed = np.linalg.norm(sole_velocity[..., :2], axis=-1)
+    return (sole[..., 2] < CONTACT_HEIGHT) & (speed < CONTACT_SPEED)
+
+
 def facing_directions(positions: np.ndarray, skeleton: Skeleton | None = None) -> np.ndarray:
     """(T, 2) unit ground-plane facing direction: perpendicular to the hips' and shoulders' left-right axis."""
     skeleton = skeleton or canonical()
@@ -162,10 +169,8 @@ class Motion:
 
     @functools.cached_property
     def contacts(self) -> np.ndarray:
-        """(T, 4) bool: each sole point is on the ground (below CONTACT_HEIGHT, slower than CONTACT_SPEED)."""
-        height = self.foot_positions[..., 2]
-        speed = np.linalg.norm(self.foot_velocities[..., :2], axis=-1)
-        return (height < CONTACT_HEIGHT) & (speed < CONTACT_SPEED)
+        """(T, 4) bool: each sole point is on the ground (see :func:`contacts_of_soles`)."""
+        return contacts_of_soles(self.foot_positions, self.foot_velocities)
 
     @functools.cached_property
     def facing(self) -> np.ndarray:

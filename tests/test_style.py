@@ -55,14 +55,16 @@ def test_every_loss_term_is_a_finite_scalar(windows):
     x = model.normalize(torch.as_tensor(feats[:8]))
     pair = style_pairs(clips[:8], torch.Generator().manual_seed(0))
     assert np.all(clips[:8][pair.numpy()] != clips[:8])  # style sources come from other clips
-    terms = model.losses(x, pair)
-    assert set(terms) == {"rec", "cst", "rte", "trn", "total"}
+    terms = model.losses(x, pair, foot_weight=0.3)
+    assert set(terms) == {"rec", "cst", "rte", "trn", "foot", "total"}
     for name, value in terms.items():
         assert value.shape == (), name
         assert torch.isfinite(value), name
-    total = terms["rec"] + 0.01 * terms["cst"] + 0.5 * terms["rte"] + terms["trn"]
+    assert terms["foot"] > 0
+    total = terms["rec"] + 0.01 * terms["cst"] + 0.5 * terms["rte"] + terms["trn"] + 0.3 * terms["foot"]
     torch.testing.assert_close(terms["total"], total)
     assert model.losses(x, pair, transfer_loss=False)["trn"] == 0
+    assert model.losses(x, pair)["foot"] == 0  # the paper's objective by default
 
 
 def test_tiny_model_overfits_eight_windows(windows):
@@ -98,7 +100,7 @@ def test_a_model_of_another_version_is_refused(windows, tmp_path):
     blob = torch.load(tmp_path / "m.pt", weights_only=False)
     blob["model_version"] = MODEL_VERSION + 1
     torch.save(blob, tmp_path / "new.pt")
-    with pytest.raises(ValueError, match=rf"version {MODEL_VERSION + 1}.*needs version {MODEL_VERSION}"):
+    with pytest.raises(ValueError, match=rf"version {MODEL_VERSION + 1}.*needs version 3 or {MODEL_VERSION}"):
         StyleModel.load(tmp_path / "new.pt")
     (tmp_path / "junk.pt").write_bytes(b"not a model")
     with pytest.raises(ValueError, match="junk.pt: not a hsn_sim style model"):
@@ -162,3 +164,74 @@ def test_ground_content_route_keeps_only_the_root_ground_path(windows):
     assert full.shape[-1] == StyleNetConfig().content_channels + 30
     with pytest.raises(ValueError, match="content_route 'feet'"):
         StyleTransferNet(StyleNetConfig(content_route="feet"))
+
+
+def test_a_version_3_file_loads_as_per_frame_style_and_unpooled_content(windows, tmp_path):
+    """Version 3 had neither pooling: its files load with style_pool="frame", content_pool=1."""
+    model = StyleModel(StyleTransferNet(StyleNetConfig(**{**TINY.__dict__, "style_pool": "frame", "content_pool": 1})), Normalizer.fit(windows[0]))
+    model.save(tmp_path / "m.pt")
+    blob = torch.load(tmp_path / "m.pt", weights_only=False)
+    blob["model_version"] = 3
+    for key in ("style_pool", "content_pool"):
+        del blob["config"][key]
+    torch.save(blob, tmp_path / "v3.pt")
+    old = StyleModel.load(tmp_path / "v3.pt")
+    assert (old.net.config.style_pool, old.net.config.content_pool) == ("frame", 1)
+    x = model.normalize(torch.as_tensor(windows[0][:2]))
+    torch.testing.assert_close(old.net.decode(*old.encode(x)), model.net.decode(*model.encode(x)))
+    blob["model_version"] = 2
+    torch.save(blob, tmp_path / "v2.pt")
+    with pytest.raises(ValueError, match="version 2, this hsn_sim needs version 3 or 4; retrain it"):
+        StyleModel.load(tmp_path / "v2.pt")
+
+
+def test_mean_style_is_the_same_at_every_frame_and_any_style_length(windows):
+    """With style_pool="mean" the decoder reads the style clip's mean style: per-frame features with the
+    same mean decode alike, and a style code of another length can be given."""
+    feats, _ = windows
+    model = tiny_model(feats)
+    assert model.net.config.style_pool == "mean"
+    x = model.normalize(torch.as_tensor(feats[:2]))
+    h_c, h_s = model.encode(x)
+    flat = h_s.mean(1, keepdim=True).expand_as(h_s)
+    torch.testing.assert_close(model.net.decode(h_c, h_s), model.net.decode(h_c, flat))
+    torch.testing.assert_close(model.net.decode(h_c, h_s), model.net.decode(h_c, flat[:, :7]))
+    with pytest.raises(ValueError, match="style_pool 'max'"):
+        StyleTransferNet(StyleNetConfig(style_pool="max"))
+
+
+def test_pooled_content_code_is_constant_over_one_block(windows):
+    """A block as long as the clip leaves one mean per channel: the content code (the route apart) is
+    constant in time; per frame (content_pool=1) it is not."""
+    feats, _ = windows
+    normalizer = Normalizer.fit(feats)
+    x = StyleModel(StyleTransferNet(TINY), normalizer).normalize(torch.as_tensor(feats[:2, :40]))
+    for pool, constant in ((40, True), (1, False)):
+        torch.manual_seed(0)
+        model = StyleModel(StyleTransferNet(StyleNetConfig(**{**TINY.__dict__, "content_pool": pool})), normalizer)
+        h = model.encode(x)[0][..., : TINY.content_channels]
+        assert torch.allclose(h, h[:, :1].expand_as(h), atol=1e-6) == constant
+    with pytest.raises(ValueError, match="content_pool 0"):
+        StyleTransferNet(StyleNetConfig(content_pool=0))
+
+
+def test_foot_sliding_is_the_squared_speed_of_planted_feet(windows, dataset):
+    """A window moved along x at 0.5 m/s more than it moves: its planted feet slide 0.5 m/s faster.
+    Contacts follow Motion.contacts."""
+    feats, _ = windows
+    model = tiny_model(feats)
+    motion = next(
+        dataset.window_motion(w) for w in dataset.windows("train", length=60, stride=60) if w.length == 60
+    ).canonicalized(0)
+    still = motion_features(np.repeat(motion.positions[:1], 60, axis=0))  # standing, feet planted
+    x = model.normalize(torch.as_tensor(still[None], dtype=torch.float32))
+    contacts = model.contacts(x)
+    still_motion = type(motion)(np.repeat(motion.positions[:1], 60, axis=0), motion.fps)
+    np.testing.assert_array_equal(contacts[0].numpy().astype(bool), still_motion.contacts)
+    moved = still.copy()
+    moved[1:, 63] += 0.5  # root ground velocity: every joint moves 0.5 m/s along x after frame 0
+    out = model.normalize(torch.as_tensor(moved[None], dtype=torch.float32))
+    planted = torch.ones_like(contacts)
+    planted[:, 0] = 0  # the first frame's velocity is zero by construction
+    torch.testing.assert_close(model.foot_sliding(out, planted), torch.tensor(0.25), atol=1e-4, rtol=1e-4)
+    torch.testing.assert_close(model.foot_sliding(x, planted), torch.tensor(0.0), atol=1e-6, rtol=0)

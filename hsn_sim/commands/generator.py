@@ -19,12 +19,17 @@ def cmd_train_style(args) -> int:
         cache=str(Path(args.data) if args.data else cache_dir()),
         epochs=args.epochs,
         fraction=args.fraction,
+        learning_rate=args.learning_rate,
+        lr_decay=args.lr_decay,
         transfer_loss=not args.no_transfer_loss,
+        foot_weight=args.foot_weight,
+        snapshot_every=args.snapshot_every,
         seed=args.seed,
         device=args.device,
         log_folder=args.log_folder,
     )
-    net_config = StyleNetConfig(**({"content_route": args.content_route} if args.content_route else {}))
+    given = {"content_route": args.content_route, "style_pool": args.style_pool, "content_pool": args.content_pool}
+    net_config = StyleNetConfig(**{k: v for k, v in given.items() if v is not None})
     run = train_style(config, resume=args.resume, net_config=net_config)
     print(f"run folder: {run}; model: {run / 'model.pt'}")
     return 0
@@ -185,6 +190,16 @@ def add_parsers(sub, train, evaluate) -> None:
         choices=["ground", "full"],
         help="route channels in the content code: the root's ground path (default) or all of it (the paper's reading)",
     )
+    p.add_argument(
+        "--style-pool",
+        choices=["mean", "frame"],
+        help="style code the decoder reads: the clip's mean (default) or each frame's (the paper's)",
+    )
+    p.add_argument("--content-pool", type=int, help="frames per block of the pooled content code (default 4; 1: per frame, the paper's)")
+    p.add_argument("--foot-weight", type=float, default=0.0, help="weight of the foot-contact term L_foot (0: the paper's losses)")
+    p.add_argument("--learning-rate", type=float, default=5e-4)
+    p.add_argument("--lr-decay", type=float, default=0.97, help="learning rate factor per epoch")
+    p.add_argument("--snapshot-every", type=int, default=0, help="keep the model as epoch_N.pt every N epochs")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     p.add_argument("--resume", help="run folder to continue from its last epoch")

@@ -49,11 +49,15 @@ from torch import nn
 
 from hsn_sim.generator.artifact import load_model, save_model
 from hsn_sim.generator.features import N_FEATURES, N_ROUTE, Normalizer, features_to_positions, motion_features, route
-from hsn_sim.motion import Motion, rotation_z
+from hsn_sim.motion import Motion, contacts_of_soles, rotation_z, sole_points
 from hsn_sim.paths import policies_dir
 from hsn_sim.retarget import fit_skeleton
 
-MODEL_VERSION = 3  # 3: the content code's route channels are configurable (default: the ground path)
+MODEL_VERSION = 4  # 4: the style code pooled over time, the content code pooled over blocks of frames
+# 3: the content code's route channels are configurable (default: the ground path). A version-3 file
+# loads as the version-4 network with per-frame style and unpooled content, which is what it was.
+READS_VERSIONS = (3, 4)
+VERSION_3_CONFIG = {"style_pool": "frame", "content_pool": 1}
 WINDOW = 120
 
 MIN_TRANSFER_FRAMES = 2  # the encoders' normalisation needs two frames
@@ -67,6 +71,11 @@ class StyleNetConfig:
     hidden: int = 128
     decoder_hidden: int = 256
     content_route: str = "ground"  # the route channels the content code carries: "ground" or "full" (see ROUTE_CHANNELS)
+    style_pool: str = "mean"  # the style code the decoder reads: "mean" over the clip's frames, or per "frame" (the paper's)
+    content_pool: int = 4  # the content code averaged over blocks of this many frames and interpolated back (1: per frame)
+
+
+STYLE_POOLS = ("frame", "mean")
 
 
 # The route (features.route: root position 0-2, root velocity 3-5, foot positions 6-17, foot
@@ -113,6 +122,10 @@ class StyleTransferNet(nn.Module):
         self.style_encoder = nn.Sequential(*layers)
         if c.content_route not in ROUTE_CHANNELS:
             raise ValueError(f"content_route {c.content_route!r}: choose one of {sorted(ROUTE_CHANNELS)}")
+        if c.style_pool not in STYLE_POOLS:
+            raise ValueError(f"style_pool {c.style_pool!r}: choose one of {list(STYLE_POOLS)}")
+        if c.content_pool < 1:
+            raise ValueError(f"content_pool {c.content_pool}: give a block length of 1 frame (no pooling) or more")
         self.route_channels = ROUTE_CHANNELS[c.content_route]
         self.bilinear = BilinearFusion(c.content_channels + len(self.route_channels), c.style_channels, c.fused_channels)
         self.decoder = nn.Sequential(
@@ -123,13 +136,24 @@ class StyleTransferNet(nn.Module):
 
     # All tensors are (B, T, C); convolutions run on (B, C, T).
     def content(self, x: torch.Tensor, route_norm: torch.Tensor) -> torch.Tensor:
-        h = self.content_encoder(x.transpose(1, 2)).transpose(1, 2)
-        return torch.cat([h, route_norm[..., self.route_channels]], -1)
+        h = self.content_encoder(x.transpose(1, 2))  # (B, C, T)
+        k = self.config.content_pool
+        if k > 1:  # block means, linearly interpolated back: the code keeps the action, not each frame's posture
+            T = h.shape[-1]
+            h = nn.functional.avg_pool1d(h, k, stride=k, ceil_mode=True)
+            h = nn.functional.interpolate(h, size=T, mode="linear", align_corners=False)
+        return torch.cat([h.transpose(1, 2), route_norm[..., self.route_channels]], -1)
 
     def style(self, x: torch.Tensor) -> torch.Tensor:
+        """Per-frame style features (B, T, C_sty): what L_cst, the Gram term and Fig. 4b read."""
         return self.style_encoder(x.transpose(1, 2)).transpose(1, 2)
 
     def decode(self, h_c: torch.Tensor, h_s: torch.Tensor) -> torch.Tensor:
+        """Output features for content codes (B, T, .) and per-frame style features (B, T_s, C_sty);
+        with ``style_pool="mean"`` the style is their mean over T_s, the same at every frame, and
+        T_s may differ from T; per frame, T_s must be T."""
+        if self.config.style_pool == "mean":
+            h_s = h_s.mean(1, keepdim=True).expand(-1, h_c.shape[1], -1)
         fused = self.bilinear(h_c, h_s)
         return self.decoder(fused.transpose(1, 2)).transpose(1, 2)
 
@@ -197,10 +221,31 @@ class StyleModel(FeatureCodec):
             raise ValueError(f"style model input has NaN or inf at item {b}, frame {t}")
         return self.net.content(x, self.route_of(x)), self.net.style(x)
 
+    def contacts(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, T, 4) float: the sole points of normalised features x (B, T, 65) on the ground, by the rule
+        of :attr:`hsn_sim.motion.Motion.contacts` (left ankle, left toe, right ankle, right toe)."""
+        positions = features_to_positions(self.denormalize(x).detach().double().numpy(), self.fps)
+        sole = sole_points(positions)
+        speed = np.gradient(sole, 1.0 / self.fps, axis=-3)
+        return torch.as_tensor(contacts_of_soles(sole, speed), dtype=x.dtype)
+
+    def foot_sliding(self, out: torch.Tensor, contacts: torch.Tensor) -> torch.Tensor:
+        """Mean squared horizontal speed (m^2/s^2) of the output's foot joints where ``contacts`` (B, T, 4) says
+        the foot is planted (the content's contacts: the content sets the steps)."""
+        velocity = route(self.denormalize(out), self.fps)[..., 18:30].reshape(out.shape[:2] + (4, 3))[..., :2]
+        return ((velocity**2).sum(-1) * contacts).sum() / contacts.sum().clamp(min=1.0)
+
     def losses(
-        self, x: torch.Tensor, pair: torch.Tensor, generator: torch.Generator | None = None, transfer_loss: bool = True
+        self,
+        x: torch.Tensor,
+        pair: torch.Tensor,
+        generator: torch.Generator | None = None,
+        transfer_loss: bool = True,
+        foot_weight: float = 0.0,
     ) -> dict:
-        """Every loss term for a batch x (B, T, 65, normalised); ``pair[b]`` is the style source of b for L_trn."""
+        """Every loss term for a batch x (B, T, 65, normalised); ``pair[b]`` is the style source of b for L_trn.
+        ``foot_weight``: weight of L_foot, the foot sliding of the reconstruction and of the transfer
+        output where x's feet are planted (ours; 0: the paper's objective)."""
         h_c, h_s = self.encode(x)
         rec = self.net.decode(h_c, h_s)
         T = x.shape[1]
@@ -212,14 +257,18 @@ class StyleModel(FeatureCodec):
             "cst": torch.mean((h_s[b, i] - h_s[b, j]) ** 2),
             "rte": torch.mean((self.route_of(rec) - self.route_of(x)) ** 2),
         }
+        contacts = self.contacts(x) if foot_weight > 0 else None
+        terms["foot"] = self.foot_sliding(rec, contacts) if contacts is not None else torch.zeros(())
         if transfer_loss:
             h_s_other = h_s[pair]
             out = self.net.decode(h_c, h_s_other)
             c_hat, s_hat = self.encode(out)
             terms["trn"] = torch.mean((c_hat - h_c) ** 2) + torch.mean((gram(s_hat) - gram(h_s_other)) ** 2)
+            if contacts is not None:
+                terms["foot"] = terms["foot"] + self.foot_sliding(out, contacts)
         else:
             terms["trn"] = torch.zeros(())
-        terms["total"] = terms["rec"] + 0.01 * terms["cst"] + 0.5 * terms["rte"] + terms["trn"]
+        terms["total"] = terms["rec"] + 0.01 * terms["cst"] + 0.5 * terms["rte"] + terms["trn"] + foot_weight * terms["foot"]
         return terms
 
     # --- motions ---
@@ -246,7 +295,7 @@ class StyleModel(FeatureCodec):
         s = self._style_tensor(style, T, seed)
         h_c, _ = self.encode(x)
         h_s = self.net.style(s)
-        if h_s.shape[1] < T:  # a shorter style clip: its style, constant in time by L_cst, is repeated
+        if self.net.config.style_pool == "frame" and h_s.shape[1] < T:  # a shorter style clip: its style, constant in time by L_cst, is repeated
             reps = -(-T // h_s.shape[1])
             h_s = h_s.repeat(1, reps, 1)[:, :T]
         source = {
@@ -275,8 +324,9 @@ class StyleModel(FeatureCodec):
 
     @classmethod
     def load(cls, path: str | Path) -> StyleModel:
-        blob = load_model(path, "hsn_sim.style", MODEL_VERSION, "style model")
-        net = StyleTransferNet(StyleNetConfig(**blob["config"]))
+        blob = load_model(path, "hsn_sim.style", READS_VERSIONS, "style model")
+        config = {**VERSION_3_CONFIG, **blob["config"]} if blob["model_version"] == 3 else blob["config"]
+        net = StyleTransferNet(StyleNetConfig(**config))
         net.load_state_dict(blob["state_dict"])
         return cls(net, Normalizer.from_dict(blob["normalizer"]), blob["fps"], blob.get("meta"))
 

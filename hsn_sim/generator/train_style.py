@@ -1,12 +1,15 @@
 """``hsn-sim train style``: train the short-range style model on the D_T windows of the cache.
 
 Run folder ``<log_folder>/style/run_<N>/``: ``config.json``, ``tensorboard/``, ``last.pt`` (model,
-optimiser, scheduler, epoch and random states, for exact resumption) and ``model.pt`` (the
-StyleModel). Deterministic for a fixed seed on CPU (one thread, deterministic algorithms).
+optimiser, scheduler, epoch and random states, for exact resumption), ``model.pt`` (the StyleModel,
+rewritten after every epoch so that a stopped run leaves a usable model; its meta says how many
+epochs it has) and ``epoch_<N>.pt`` every ``snapshot_every`` epochs. Deterministic for a fixed seed
+on CPU (one thread, deterministic algorithms).
 """
 
 from __future__ import annotations
 
+import copy
 import json
 import re
 import time
@@ -32,6 +35,8 @@ class StyleTrainConfig:
     lr_decay: float = 0.97
     weight_decay: float = 1e-5
     transfer_loss: bool = True
+    foot_weight: float = 0.0  # weight of L_foot (StyleModel.losses); 0: the paper's objective
+    snapshot_every: int = 0  # also keep model.pt as epoch_<N>.pt every this many epochs (0: never)
     seed: int = 0
     device: str = "cpu"
     log_folder: str = "runs"
@@ -105,7 +110,7 @@ def train_style(
     optimizer = torch.optim.Adam(net.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
     scheduler = torch.optim.lr_scheduler.ExponentialLR(optimizer, gamma=config.lr_decay)
     generator = torch.Generator().manual_seed(config.seed)
-    start_epoch = 0
+    start_epoch, seconds = 0, 0.0
     if resume and (run / "last.pt").is_file():
         state = torch.load(run / "last.pt", weights_only=False)
         net.load_state_dict(state["net"])
@@ -114,6 +119,7 @@ def train_style(
         generator.set_state(state["generator"])
         torch.set_rng_state(state["torch_rng"])
         start_epoch = state["epoch"]
+        seconds = state.get("seconds", 0.0)
     writer = SummaryWriter(str(run / "tensorboard"))
     step = start_epoch * ((len(x_all) + config.batch_size - 1) // config.batch_size)
     began = time.time()
@@ -127,7 +133,7 @@ def train_style(
             if len(idx) < 2:
                 continue
             pair = style_pairs(clip_ids[idx.numpy()], generator)
-            terms = model.losses(x_all[idx], pair, generator, transfer_loss=config.transfer_loss)
+            terms = model.losses(x_all[idx], pair, generator, transfer_loss=config.transfer_loss, foot_weight=config.foot_weight)
             optimizer.zero_grad()
             terms["total"].backward()
             optimizer.step()
@@ -148,19 +154,23 @@ def train_style(
                 "generator": generator.get_state(),
                 "torch_rng": torch.get_rng_state(),
                 "epoch": epoch + 1,
+                "seconds": seconds + time.time() - began,
             },
             run / "last.pt",
         )
+        meta = {
+            "windows": int(len(x_all)),
+            "clips": int(len(set(clip_ids.tolist()))),
+            "epochs": epoch + 1,
+            "fraction": config.fraction,
+            "transfer_loss": config.transfer_loss,
+            "foot_weight": config.foot_weight,
+            "seconds": seconds + time.time() - began,
+            "seed": config.seed,
+        }
+        trained = StyleModel(copy.deepcopy(net).eval(), normalizer, meta=meta)
+        trained.save(run / "model.pt")
+        if config.snapshot_every and (epoch + 1) % config.snapshot_every == 0:
+            trained.save(run / f"epoch_{epoch + 1}.pt")
     writer.close()
-    net.eval()
-    meta = {
-        "windows": int(len(x_all)),
-        "clips": int(len(set(clip_ids.tolist()))),
-        "epochs": config.epochs,
-        "fraction": config.fraction,
-        "transfer_loss": config.transfer_loss,
-        "seconds": time.time() - began,
-        "seed": config.seed,
-    }
-    StyleModel(net, normalizer, meta=meta).save(run / "model.pt")
     return run
