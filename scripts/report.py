@@ -49,7 +49,7 @@ from hsn_sim.generator.features import window_features
 from hsn_sim.generator.interp import InterpModel, blend_seams
 from hsn_sim.generator.style import StyleModel
 from hsn_sim.generator.train_interp import generate, transition_clips
-from hsn_sim.metrics import bone_length_error, jerk
+from hsn_sim.metrics import bone_length_error
 from hsn_sim.motion import FPS, Motion
 from hsn_sim.paths import cache_dir, policies_dir
 
@@ -82,12 +82,6 @@ def outputs_of(model, ds: Dataset, windows, pairs) -> list[Motion]:
 
 def features_of(motions: list[Motion]) -> np.ndarray:
     return np.stack([window_features(m) for m in motions]).astype(np.float32)
-
-
-def feasibility_row(motions: list[Motion]) -> dict:
-    row = feasibility_of(motions)
-    row["jerk"] = float(np.mean([jerk(m.positions, m.fps) for m in motions]))
-    return row
 
 
 def short_range(args, ds: Dataset, report: dict) -> None:
@@ -153,8 +147,8 @@ def short_range(args, ds: Dataset, report: dict) -> None:
         report["fvd_like"]["real D_R half vs half"] = frechet_distance(real[order[:half]], real[order[half:]])
 
     with timed("short-range feasibility"):
-        report["feasibility_short_range"] = {n: feasibility_row(o) for n, o in test_out.items()}
-        report["feasibility_short_range"]["real D_R windows"] = feasibility_row(
+        report["feasibility_short_range"] = {n: feasibility_of(o) for n, o in test_out.items()}
+        report["feasibility_short_range"]["real D_R windows"] = feasibility_of(
             [ds.window_motion(held_out[a]) for a, _ in test_pairs]
         )
     report["short_range_pairs"] = args.pairs
@@ -195,7 +189,7 @@ def long_range(args, ds: Dataset, report: dict) -> None:
         rows = {}
         for k, inner in list(predictions.items()) + [("real D_R gaps", clips[:, 2:n])]:
             seqs = torch.cat([clips[:, :2], inner, clips[:, n:]], 1).double().numpy()
-            rows[k] = feasibility_row([Motion(s, FPS) for s in seqs])
+            rows[k] = feasibility_of([Motion(s, FPS) for s in seqs])
         report["feasibility_transitions"] = rows
 
 

@@ -168,15 +168,18 @@ def test_ground_content_route_keeps_only_the_root_ground_path(windows):
 
 def test_a_version_3_file_loads_as_per_frame_style_and_unpooled_content(windows, tmp_path):
     """Version 3 had neither pooling: its files load with style_pool="frame", content_pool=1."""
-    model = StyleModel(StyleTransferNet(StyleNetConfig(**{**TINY.__dict__, "style_pool": "frame", "content_pool": 1})), Normalizer.fit(windows[0]))
+    model = StyleModel(
+        StyleTransferNet(StyleNetConfig(**{**TINY.__dict__, "style_pool": "frame", "content_pool": 1, "output_smoothing": 0.0})),
+        Normalizer.fit(windows[0]),
+    )
     model.save(tmp_path / "m.pt")
     blob = torch.load(tmp_path / "m.pt", weights_only=False)
     blob["model_version"] = 3
-    for key in ("style_pool", "content_pool"):
+    for key in ("style_pool", "content_pool", "output_smoothing"):
         del blob["config"][key]
     torch.save(blob, tmp_path / "v3.pt")
     old = StyleModel.load(tmp_path / "v3.pt")
-    assert (old.net.config.style_pool, old.net.config.content_pool) == ("frame", 1)
+    assert (old.net.config.style_pool, old.net.config.content_pool, old.net.config.output_smoothing) == ("frame", 1, 0.0)
     x = model.normalize(torch.as_tensor(windows[0][:2]))
     torch.testing.assert_close(old.net.decode(*old.encode(x)), model.net.decode(*model.encode(x)))
     blob["model_version"] = 2
@@ -235,3 +238,20 @@ def test_foot_sliding_is_the_squared_speed_of_planted_feet(windows, dataset):
     planted[:, 0] = 0  # the first frame's velocity is zero by construction
     torch.testing.assert_close(model.foot_sliding(out, planted), torch.tensor(0.25), atol=1e-4, rtol=1e-4)
     torch.testing.assert_close(model.foot_sliding(x, planted), torch.tensor(0.0), atol=1e-6, rtol=0)
+
+
+def test_output_low_pass_is_a_gaussian_filter_of_the_decoder_output():
+    """output_smoothing = sigma: the decoder's output filtered in time as scipy's gaussian_filter1d does
+    (ends repeated); the weights are the same network's, so a sigma-0 copy gives the unfiltered output."""
+    from scipy.ndimage import gaussian_filter1d
+
+    torch.manual_seed(0)
+    smooth = StyleTransferNet(StyleNetConfig(**{**TINY.__dict__, "output_smoothing": 1.5}))
+    raw = StyleTransferNet(StyleNetConfig(**{**TINY.__dict__, "output_smoothing": 0.0}))
+    raw.load_state_dict(smooth.state_dict())
+    h_c, h_s = torch.randn(2, 30, TINY.content_channels + 4), torch.randn(2, 30, TINY.style_channels)
+    with torch.no_grad():
+        expected = gaussian_filter1d(raw.decode(h_c, h_s).numpy(), 1.5, axis=1, mode="nearest", truncate=3.0)
+        np.testing.assert_allclose(smooth.decode(h_c, h_s).numpy(), expected, atol=1e-5)
+    with pytest.raises(ValueError, match="output_smoothing -1"):
+        StyleTransferNet(StyleNetConfig(output_smoothing=-1))

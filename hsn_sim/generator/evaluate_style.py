@@ -12,7 +12,7 @@
   drawn at random from D_R; the standard deviation over the 20 of the root-relative joint coordinates
   (m, in the content's canonical frame), averaged over joints, coordinates and frames, then over
   contents;
-- foot skating, penetration and floating (:mod:`hsn_sim.metrics`, on the sole points) of the outputs
+- foot skating, penetration and floating (:mod:`hsn_sim.metrics`, on the sole points) and jerk of the outputs
   next to those of the real D_R windows.
 """
 
@@ -27,7 +27,7 @@ from torch import nn
 from hsn_sim.data.dataset import Dataset, Window
 from hsn_sim.generator.features import N_FEATURES, window_features
 from hsn_sim.generator.style import WINDOW, StyleModel
-from hsn_sim.metrics import foot_skating, ground_metrics
+from hsn_sim.metrics import foot_skating, ground_metrics, jerk
 from hsn_sim.motion import Motion
 from hsn_sim.progress import progress
 
@@ -153,7 +153,11 @@ def frechet_distance(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def feasibility_of(motions: list[Motion]) -> dict:
-    rows = [{**foot_skating(m.foot_positions, m.fps), **ground_metrics(m.foot_positions)} for m in motions]
+    """Means over the motions of foot skating, penetration, floating and jerk (:mod:`hsn_sim.metrics`)."""
+    rows = [
+        {**foot_skating(m.foot_positions, m.fps), **ground_metrics(m.foot_positions), "jerk": jerk(m.positions, m.fps)}
+        for m in motions
+    ]
     return {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
 
 

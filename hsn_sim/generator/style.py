@@ -57,7 +57,7 @@ MODEL_VERSION = 4  # 4: the style code pooled over time, the content code pooled
 # 3: the content code's route channels are configurable (default: the ground path). A version-3 file
 # loads as the version-4 network with per-frame style and unpooled content, which is what it was.
 READS_VERSIONS = (3, 4)
-VERSION_3_CONFIG = {"style_pool": "frame", "content_pool": 1}
+VERSION_3_CONFIG = {"style_pool": "frame", "content_pool": 1, "output_smoothing": 0.0}
 WINDOW = 120
 
 MIN_TRANSFER_FRAMES = 2  # the encoders' normalisation needs two frames
@@ -73,6 +73,7 @@ class StyleNetConfig:
     content_route: str = "ground"  # the route channels the content code carries: "ground" or "full" (see ROUTE_CHANNELS)
     style_pool: str = "mean"  # the style code the decoder reads: "mean" over the clip's frames, or per "frame" (the paper's)
     content_pool: int = 4  # the content code averaged over blocks of this many frames and interpolated back (1: per frame)
+    output_smoothing: float = 1.0  # standard deviation (frames) of a fixed Gaussian low-pass on the decoder's output (0: none)
 
 
 STYLE_POOLS = ("frame", "mean")
@@ -126,6 +127,9 @@ class StyleTransferNet(nn.Module):
             raise ValueError(f"style_pool {c.style_pool!r}: choose one of {list(STYLE_POOLS)}")
         if c.content_pool < 1:
             raise ValueError(f"content_pool {c.content_pool}: give a block length of 1 frame (no pooling) or more")
+        if c.output_smoothing < 0:
+            raise ValueError(f"output_smoothing {c.output_smoothing}: give a standard deviation of 0 frames (none) or more")
+        self.register_buffer("smoothing_kernel", gaussian_kernel(c.output_smoothing), persistent=False)
         self.route_channels = ROUTE_CHANNELS[c.content_route]
         self.bilinear = BilinearFusion(c.content_channels + len(self.route_channels), c.style_channels, c.fused_channels)
         self.decoder = nn.Sequential(
@@ -134,9 +138,10 @@ class StyleTransferNet(nn.Module):
             nn.Conv1d(c.decoder_hidden, N_FEATURES, 3, padding=1),
         )
 
-    # All tensors are (B, T, C); convolutions run on (B, C, T).
-    def content(self, x: torch.Tensor, route_norm: torch.Tensor) -> torch.Tensor:
-        h = self.content_encoder(x.transpose(1, 2))  # (B, C, T)
+    # All tensors are (B, T, C); convolutions run on (B, C, T). ``frozen``: the encoder's weights as
+    # constants, so that a loss on the codes it gives trains what made its input, not the encoder.
+    def content(self, x: torch.Tensor, route_norm: torch.Tensor, frozen: bool = False) -> torch.Tensor:
+        h = _run(self.content_encoder, x.transpose(1, 2), frozen)  # (B, C, T)
         k = self.config.content_pool
         if k > 1:  # block means, linearly interpolated back: the code keeps the action, not each frame's posture
             T = h.shape[-1]
@@ -144,9 +149,9 @@ class StyleTransferNet(nn.Module):
             h = nn.functional.interpolate(h, size=T, mode="linear", align_corners=False)
         return torch.cat([h.transpose(1, 2), route_norm[..., self.route_channels]], -1)
 
-    def style(self, x: torch.Tensor) -> torch.Tensor:
+    def style(self, x: torch.Tensor, frozen: bool = False) -> torch.Tensor:
         """Per-frame style features (B, T, C_sty): what L_cst, the Gram term and Fig. 4b read."""
-        return self.style_encoder(x.transpose(1, 2)).transpose(1, 2)
+        return _run(self.style_encoder, x.transpose(1, 2), frozen).transpose(1, 2)
 
     def decode(self, h_c: torch.Tensor, h_s: torch.Tensor) -> torch.Tensor:
         """Output features for content codes (B, T, .) and per-frame style features (B, T_s, C_sty);
@@ -155,7 +160,28 @@ class StyleTransferNet(nn.Module):
         if self.config.style_pool == "mean":
             h_s = h_s.mean(1, keepdim=True).expand(-1, h_c.shape[1], -1)
         fused = self.bilinear(h_c, h_s)
-        return self.decoder(fused.transpose(1, 2)).transpose(1, 2)
+        out = self.decoder(fused.transpose(1, 2))  # (B, 65, T)
+        if len(self.smoothing_kernel) > 1:  # the same low-pass on every channel, ends padded with their values
+            r = len(self.smoothing_kernel) // 2
+            padded = nn.functional.pad(out, (r, r), mode="replicate")
+            kernel = self.smoothing_kernel.to(out.dtype).expand(out.shape[1], 1, -1)
+            out = nn.functional.conv1d(padded, kernel, groups=out.shape[1])
+        return out.transpose(1, 2)
+
+
+def gaussian_kernel(sigma: float) -> torch.Tensor:
+    """Normalised Gaussian weights over [-3 sigma, 3 sigma] frames; [1] for sigma 0."""
+    if sigma == 0:
+        return torch.ones(1)
+    r = max(1, int(np.ceil(3 * sigma)))
+    w = torch.exp(-0.5 * (torch.arange(-r, r + 1, dtype=torch.float64) / sigma) ** 2)
+    return (w / w.sum()).float()
+
+
+def _run(module: nn.Module, x: torch.Tensor, frozen: bool) -> torch.Tensor:
+    if not frozen:
+        return module(x)
+    return torch.func.functional_call(module, {k: v.detach() for k, v in module.named_parameters()}, (x,))
 
 
 class FeatureCodec:
@@ -213,13 +239,13 @@ class StyleModel(FeatureCodec):
         self.net = net.eval()
         self.meta = dict(meta or {})
 
-    def encode(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def encode(self, x: torch.Tensor, frozen: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
         """(content features with the route, style features) of normalised features (B, T, 65)."""
         bad = ~torch.isfinite(x).all(-1)
         if bad.any():
             b, t = (int(v) for v in torch.nonzero(bad)[0])
             raise ValueError(f"style model input has NaN or inf at item {b}, frame {t}")
-        return self.net.content(x, self.route_of(x)), self.net.style(x)
+        return self.net.content(x, self.route_of(x), frozen), self.net.style(x, frozen)
 
     def contacts(self, x: torch.Tensor) -> torch.Tensor:
         """(B, T, 4) float: the sole points of normalised features x (B, T, 65) on the ground, by the rule
@@ -242,10 +268,15 @@ class StyleModel(FeatureCodec):
         generator: torch.Generator | None = None,
         transfer_loss: bool = True,
         foot_weight: float = 0.0,
+        transfer_trains_encoders: bool = True,
+        transfer_weight: float = 1.0,
     ) -> dict:
         """Every loss term for a batch x (B, T, 65, normalised); ``pair[b]`` is the style source of b for L_trn.
         ``foot_weight``: weight of L_foot, the foot sliding of the reconstruction and of the transfer
-        output where x's feet are planted (ours; 0: the paper's objective)."""
+        output where x's feet are planted (ours; 0: the paper's objective). ``transfer_trains_encoders``: L_trn
+        trains the encoders too (the paper's), or False: the encoders judge the transfer output as they
+        are and only the decoder learns from L_trn (ours: an encoder that L_trn trains can meet it by
+        telling styles apart less)."""
         h_c, h_s = self.encode(x)
         rec = self.net.decode(h_c, h_s)
         T = x.shape[1]
@@ -262,13 +293,17 @@ class StyleModel(FeatureCodec):
         if transfer_loss:
             h_s_other = h_s[pair]
             out = self.net.decode(h_c, h_s_other)
-            c_hat, s_hat = self.encode(out)
-            terms["trn"] = torch.mean((c_hat - h_c) ** 2) + torch.mean((gram(s_hat) - gram(h_s_other)) ** 2)
+            frozen = not transfer_trains_encoders
+            c_hat, s_hat = self.encode(out, frozen=frozen)
+            c_ref, s_ref = (h_c.detach(), h_s_other.detach()) if frozen else (h_c, h_s_other)
+            terms["trn"] = torch.mean((c_hat - c_ref) ** 2) + torch.mean((gram(s_hat) - gram(s_ref)) ** 2)
             if contacts is not None:
                 terms["foot"] = terms["foot"] + self.foot_sliding(out, contacts)
         else:
             terms["trn"] = torch.zeros(())
-        terms["total"] = terms["rec"] + 0.01 * terms["cst"] + 0.5 * terms["rte"] + terms["trn"] + foot_weight * terms["foot"]
+        terms["total"] = (
+            terms["rec"] + 0.01 * terms["cst"] + 0.5 * terms["rte"] + transfer_weight * terms["trn"] + foot_weight * terms["foot"]
+        )
         return terms
 
     # --- motions ---
@@ -295,7 +330,9 @@ class StyleModel(FeatureCodec):
         s = self._style_tensor(style, T, seed)
         h_c, _ = self.encode(x)
         h_s = self.net.style(s)
-        if self.net.config.style_pool == "frame" and h_s.shape[1] < T:  # a shorter style clip: its style, constant in time by L_cst, is repeated
+        if (
+            self.net.config.style_pool == "frame" and h_s.shape[1] < T
+        ):  # a shorter style clip: its style, constant in time by L_cst, is repeated
             reps = -(-T // h_s.shape[1])
             h_s = h_s.repeat(1, reps, 1)[:, :T]
         source = {
