@@ -30,7 +30,12 @@ def cmd_train_style(args) -> int:
         device=args.device,
         log_folder=args.log_folder,
     )
-    given = {"content_route": args.content_route, "style_pool": args.style_pool, "content_pool": args.content_pool}
+    given = {
+        "content_route": args.content_route,
+        "style_pool": args.style_pool,
+        "content_pool": args.content_pool,
+        "output_smoothing": args.output_smoothing,
+    }
     net_config = StyleNetConfig(**{k: v for k, v in given.items() if v is not None})
     run = train_style(config, resume=args.resume, net_config=net_config)
     print(f"run folder: {run}; model: {run / 'model.pt'}")
@@ -199,6 +204,11 @@ def add_parsers(sub, train, evaluate) -> None:
     )
     p.add_argument(
         "--content-pool", type=int, help="frames per block of the pooled content code (default 4; 1: per frame, the paper's)"
+    )
+    p.add_argument(
+        "--output-smoothing",
+        type=float,
+        help="frames (Gaussian sigma) of the decoder's output low-pass (default 1; 0: none, the paper's)",
     )
     p.add_argument(
         "--foot-weight", type=float, default=0.0, help="weight of the foot-contact term L_foot (0: the paper's losses)"

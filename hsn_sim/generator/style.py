@@ -7,7 +7,9 @@ Architecture (paper and its supplementary material; the rest is ours, as stated)
   channel's mean and spread over the clip, which is where a motion's style lives (posture offsets,
   amplitudes); without it the content code carries the whole motion and the decoder learns to
   ignore the style branch (a model trained without it transferred no style at all: the style
-  classifier still recognised the content's style in 94 % of the outputs);
+  classifier still recognised the content's style in 94 % of the outputs). Since version 4 the
+  code is averaged over blocks of ``content_pool`` frames (default 4) and linearly interpolated
+  back to every frame (ours: the action's course stays, each frame's posture detail goes);
   the moving route c (normalised) is appended: with ``content_route="full"`` all 30 channels
   (root and foot positions and velocities), so h_c has C_ctn = 46 channels, the paper's reading
   ("the moving route is treated as a part of the content feature"); with ``"ground"`` (the
@@ -17,10 +19,18 @@ Architecture (paper and its supplementary material; the rest is ours, as stated)
   classifier found the content's style in 48 % of transfers, the style source's in 9 %; with the
   ground route 9 % and 34 %). L_rte still compares the full route;
 - style encoder phi_es: four Conv1d k=11 (65 -> 128 -> 128 -> 128 -> 32), LeakyReLU inside, Tanh at
-  the end (receptive field 41 frames, about 1.4 s at 30 fps);
+  the end (receptive field 41 frames, about 1.4 s at 30 fps). The decoder reads, since version 4,
+  the mean of these per-frame features over the clip (``style_pool="mean"``), the same at every
+  frame: the paper asks the style to be constant in time and penalises it only weakly (0.01 L_cst);
+  per frame (``"frame"``, the paper's and version 3's) the style source's features followed its
+  own movement (Fig. 4b) and so brought some of its action into the output. L_cst, the Gram term
+  and Fig. 4b still read the per-frame features;
 - fusion per time step: B(h_c, h_s) = h_c W h_s^T, W in R^(C_ctn x C_out x C_sty) with C_out = 64
   (:class:`BilinearFusion`, no bias);
-- decoder phi_d: Conv1d k=3 (64 -> 256), LeakyReLU, Conv1d k=3 (256 -> 65) back to the features.
+- decoder phi_d: Conv1d k=3 (64 -> 256), LeakyReLU, Conv1d k=3 (256 -> 65) back to the features,
+  then (ours, version 4) a fixed Gaussian low-pass in time of ``output_smoothing`` frames (default
+  1, 33 ms: it leaves the judges' readings of real windows unchanged) so that the decoder's
+  frame-to-frame noise does not become jerk; training sees the filtered output.
 
 Inputs are the per-frame features of :mod:`hsn_sim.generator.features` (root-relative joint
 positions and the root's ground velocity in the window's canonical frame), each channel
@@ -31,7 +41,10 @@ features of two random time steps of each input), L_rte (MSE between the route o
 reconstruction and the input's), and L_trn for content from window m and style from window n of
 another clip: MSE between the content features of the generated clip and of m (the route
 included) plus MSE between the Gram matrices (over time, divided by its length) of the
-generated clip's and of n's style features. L = L_rec + 0.01 L_cst + 0.5 L_rte + L_trn.
+generated clip's and of n's style features. L = L_rec + 0.01 L_cst + 0.5 L_rte + L_trn, and
+(ours, ``foot_weight``) + w L_foot: the mean squared horizontal speed of the foot joints of the
+reconstruction and of the transfer output at the frames where m's sole points are planted
+(:func:`hsn_sim.motion.contacts_of_soles`), the content giving the steps.
 
 Diversity at generation time comes from the style source: ``transfer(content, style)`` keeps the
 content's actions and route and takes the style of another clip; ``seed`` picks the style window
