@@ -23,8 +23,6 @@ def cmd_train_style(args) -> int:
         lr_decay=args.lr_decay,
         transfer_loss=not args.no_transfer_loss,
         foot_weight=args.foot_weight,
-        transfer_weight=args.transfer_weight,
-        transfer_trains_encoders=not args.transfer_decoder_only,
         snapshot_every=args.snapshot_every,
         seed=args.seed,
         device=args.device,
@@ -212,10 +210,6 @@ def add_parsers(sub, train, evaluate) -> None:
     )
     p.add_argument(
         "--foot-weight", type=float, default=0.0, help="weight of the foot-contact term L_foot (0: the paper's losses)"
-    )
-    p.add_argument("--transfer-weight", type=float, default=1.0, help="weight of L_trn (the paper's: 1)")
-    p.add_argument(
-        "--transfer-decoder-only", action="store_true", help="L_trn trains the decoder only, the encoders judge (the paper: both)"
     )
     p.add_argument("--learning-rate", type=float, default=5e-4)
     p.add_argument("--lr-decay", type=float, default=0.97, help="learning rate factor per epoch")

@@ -151,10 +151,9 @@ class StyleTransferNet(nn.Module):
             nn.Conv1d(c.decoder_hidden, N_FEATURES, 3, padding=1),
         )
 
-    # All tensors are (B, T, C); convolutions run on (B, C, T). ``frozen``: the encoder's weights as
-    # constants, so that a loss on the codes it gives trains what made its input, not the encoder.
-    def content(self, x: torch.Tensor, route_norm: torch.Tensor, frozen: bool = False) -> torch.Tensor:
-        h = _run(self.content_encoder, x.transpose(1, 2), frozen)  # (B, C, T)
+    # All tensors are (B, T, C); convolutions run on (B, C, T).
+    def content(self, x: torch.Tensor, route_norm: torch.Tensor) -> torch.Tensor:
+        h = self.content_encoder(x.transpose(1, 2))  # (B, C, T)
         k = self.config.content_pool
         if k > 1:  # block means, linearly interpolated back: the code keeps the action, not each frame's posture
             T = h.shape[-1]
@@ -162,9 +161,9 @@ class StyleTransferNet(nn.Module):
             h = nn.functional.interpolate(h, size=T, mode="linear", align_corners=False)
         return torch.cat([h.transpose(1, 2), route_norm[..., self.route_channels]], -1)
 
-    def style(self, x: torch.Tensor, frozen: bool = False) -> torch.Tensor:
+    def style(self, x: torch.Tensor) -> torch.Tensor:
         """Per-frame style features (B, T, C_sty): what L_cst, the Gram term and Fig. 4b read."""
-        return _run(self.style_encoder, x.transpose(1, 2), frozen).transpose(1, 2)
+        return self.style_encoder(x.transpose(1, 2)).transpose(1, 2)
 
     def decode(self, h_c: torch.Tensor, h_s: torch.Tensor) -> torch.Tensor:
         """Output features for content codes (B, T, .) and per-frame style features (B, T_s, C_sty);
@@ -189,12 +188,6 @@ def gaussian_kernel(sigma: float) -> torch.Tensor:
     r = max(1, int(np.ceil(3 * sigma)))
     w = torch.exp(-0.5 * (torch.arange(-r, r + 1, dtype=torch.float64) / sigma) ** 2)
     return (w / w.sum()).float()
-
-
-def _run(module: nn.Module, x: torch.Tensor, frozen: bool) -> torch.Tensor:
-    if not frozen:
-        return module(x)
-    return torch.func.functional_call(module, {k: v.detach() for k, v in module.named_parameters()}, (x,))
 
 
 class FeatureCodec:
@@ -252,13 +245,13 @@ class StyleModel(FeatureCodec):
         self.net = net.eval()
         self.meta = dict(meta or {})
 
-    def encode(self, x: torch.Tensor, frozen: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+    def encode(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(content features with the route, style features) of normalised features (B, T, 65)."""
         bad = ~torch.isfinite(x).all(-1)
         if bad.any():
             b, t = (int(v) for v in torch.nonzero(bad)[0])
             raise ValueError(f"style model input has NaN or inf at item {b}, frame {t}")
-        return self.net.content(x, self.route_of(x), frozen), self.net.style(x, frozen)
+        return self.net.content(x, self.route_of(x)), self.net.style(x)
 
     def contacts(self, x: torch.Tensor) -> torch.Tensor:
         """(B, T, 4) float: the sole points of normalised features x (B, T, 65) on the ground, by the rule
@@ -281,15 +274,10 @@ class StyleModel(FeatureCodec):
         generator: torch.Generator | None = None,
         transfer_loss: bool = True,
         foot_weight: float = 0.0,
-        transfer_trains_encoders: bool = True,
-        transfer_weight: float = 1.0,
     ) -> dict:
         """Every loss term for a batch x (B, T, 65, normalised); ``pair[b]`` is the style source of b for L_trn.
         ``foot_weight``: weight of L_foot, the foot sliding of the reconstruction and of the transfer
-        output where x's feet are planted (ours; 0: the paper's objective). ``transfer_trains_encoders``: L_trn
-        trains the encoders too (the paper's), or False: the encoders judge the transfer output as they
-        are and only the decoder learns from L_trn (ours: an encoder that L_trn trains can meet it by
-        telling styles apart less)."""
+        output where x's feet are planted (ours; 0: the paper's objective)."""
         h_c, h_s = self.encode(x)
         rec = self.net.decode(h_c, h_s)
         T = x.shape[1]
@@ -306,17 +294,13 @@ class StyleModel(FeatureCodec):
         if transfer_loss:
             h_s_other = h_s[pair]
             out = self.net.decode(h_c, h_s_other)
-            frozen = not transfer_trains_encoders
-            c_hat, s_hat = self.encode(out, frozen=frozen)
-            c_ref, s_ref = (h_c.detach(), h_s_other.detach()) if frozen else (h_c, h_s_other)
-            terms["trn"] = torch.mean((c_hat - c_ref) ** 2) + torch.mean((gram(s_hat) - gram(s_ref)) ** 2)
+            c_hat, s_hat = self.encode(out)
+            terms["trn"] = torch.mean((c_hat - h_c) ** 2) + torch.mean((gram(s_hat) - gram(h_s_other)) ** 2)
             if contacts is not None:
                 terms["foot"] = terms["foot"] + self.foot_sliding(out, contacts)
         else:
             terms["trn"] = torch.zeros(())
-        terms["total"] = (
-            terms["rec"] + 0.01 * terms["cst"] + 0.5 * terms["rte"] + transfer_weight * terms["trn"] + foot_weight * terms["foot"]
-        )
+        terms["total"] = terms["rec"] + 0.01 * terms["cst"] + 0.5 * terms["rte"] + terms["trn"] + foot_weight * terms["foot"]
         return terms
 
     # --- motions ---

@@ -36,8 +36,6 @@ class StyleTrainConfig:
     weight_decay: float = 1e-5
     transfer_loss: bool = True
     foot_weight: float = 0.0  # weight of L_foot (StyleModel.losses); 0: the paper's objective
-    transfer_weight: float = 1.0  # weight of L_trn (the paper's: 1)
-    transfer_trains_encoders: bool = True  # the paper's; False: L_trn trains the decoder only (StyleModel.losses)
     snapshot_every: int = 0  # also keep model.pt as epoch_<N>.pt every this many epochs (0: never)
     seed: int = 0
     device: str = "cpu"
@@ -141,8 +139,6 @@ def train_style(
                 generator,
                 transfer_loss=config.transfer_loss,
                 foot_weight=config.foot_weight,
-                transfer_weight=config.transfer_weight,
-                transfer_trains_encoders=config.transfer_trains_encoders,
             )
             optimizer.zero_grad()
             terms["total"].backward()
@@ -175,8 +171,6 @@ def train_style(
             "fraction": config.fraction,
             "transfer_loss": config.transfer_loss,
             "foot_weight": config.foot_weight,
-            "transfer_weight": config.transfer_weight,
-            "transfer_trains_encoders": config.transfer_trains_encoders,
             "seconds": seconds + time.time() - began,
             "seed": config.seed,
         }
