@@ -19,7 +19,9 @@ held-out gaps of 40 frames; every random choice is seeded (--seed, default 0).
   and the imitation demonstration.
 
 Usage: python scripts/report.py [--baselines DIR] [--style-fractions DIR] [--pairs 200] [--out docs]
-(--style-fractions: a folder with style_10/, style_30/, style_50/ model.pt of ours for Fig. 4a.)
+(--style-fractions: a folder with style_10/, style_30/, style_50/ model.pt of ours for Fig. 4a; a
+fraction model that is not found keeps the figure of the earlier report.json, so that the
+baselines need not be retrained when only ours changes.)
 """
 
 from __future__ import annotations
@@ -107,7 +109,10 @@ def short_range(args, ds: Dataset, report: dict) -> None:
                         if name == "ours" and args.style_fractions
                         else b / f"{name}_{pct}"
                     )
-                    if not (folder / "model.pt").is_file():
+                    if not (folder / "model.pt").is_file():  # not here: the earlier report's figure, if any, stands
+                        earlier = report.get("fig4a_diversity_m", {}).get(name, {}).get(str(pct))
+                        if earlier is not None:
+                            fig4a[name][pct] = earlier
                         continue
                     model = load(folder / "model.pt")
                 fig4a[name][pct] = diversity(
