@@ -81,7 +81,9 @@ def main() -> None:
                 ]
                 refs = [ReferenceTrajectory.from_motion(m) for m in motions]
                 for t in range(min(len(r) for r in refs)):
-                    row = np.concatenate([label(renderer.frame(r.qpos[t]), title) for r, title in zip(refs, titles, strict=True)], 1)
+                    row = np.concatenate(
+                        [label(renderer.frame(r.qpos[t]), title) for r, title in zip(refs, titles, strict=True)], 1
+                    )
                     writer.append_data(row)
                     if args.frames_png and t == 60:
                         Path(args.frames_png).mkdir(parents=True, exist_ok=True)
