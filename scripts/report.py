@@ -20,8 +20,9 @@ held-out gaps of 40 frames; every random choice is seeded (--seed, default 0).
 
 Usage: python scripts/report.py [--baselines DIR] [--style-fractions DIR] [--pairs 200] [--out docs]
 (--style-fractions: a folder with style_10/, style_30/, style_50/ model.pt of ours for Fig. 4a; a
-fraction model that is not found keeps the figure of the earlier report.json, so that the
-baselines need not be retrained when only ours changes.)
+baseline's fraction model that is not found keeps the figure of the earlier report.json, so that
+the baselines need not be retrained when only ours changes; --only fig4a and --no-fig4a run Fig. 4a
+alone or the short range without it.)
 """
 
 from __future__ import annotations
@@ -86,7 +87,7 @@ def features_of(motions: list[Motion]) -> np.ndarray:
     return np.stack([window_features(m) for m in motions]).astype(np.float32)
 
 
-def short_range(args, ds: Dataset, report: dict) -> None:
+def short_range(args, ds: Dataset, report: dict, fig4a_part: bool = True, tables: bool = True) -> None:
     rng = np.random.default_rng(args.seed)
     b = Path(args.baselines)
     models = {
@@ -96,6 +97,14 @@ def short_range(args, ds: Dataset, report: dict) -> None:
     }
     held_out, train_w = full_windows(ds, "held_out"), full_windows(ds, "train", stride=30)
 
+    if fig4a_part:
+        fig4a_diversity(args, ds, report, models, held_out)
+    if tables:
+        short_tables(args, ds, report, models, held_out, train_w, rng)
+
+
+def fig4a_diversity(args, ds: Dataset, report: dict, models: dict, held_out) -> None:
+    b = Path(args.baselines)
     with timed("fig4a diversity"):
         loaders = {"ours": StyleModel.load, "deepsyn": DeepSyn.load, "quaternet": QuaterNet.load}
         fig4a: dict = {name: {} for name in models}
@@ -109,9 +118,9 @@ def short_range(args, ds: Dataset, report: dict) -> None:
                         if name == "ours" and args.style_fractions
                         else b / f"{name}_{pct}"
                     )
-                    if not (folder / "model.pt").is_file():  # not here: the earlier report's figure, if any, stands
+                    if not (folder / "model.pt").is_file():  # a baseline not here: the earlier report's figure stands
                         earlier = report.get("fig4a_diversity_m", {}).get(name, {}).get(str(pct))
-                        if earlier is not None:
+                        if earlier is not None and name != "ours":
                             fig4a[name][pct] = earlier
                         continue
                     model = load(folder / "model.pt")
@@ -121,6 +130,8 @@ def short_range(args, ds: Dataset, report: dict) -> None:
         report["fig4a_diversity_m"] = fig4a
         plot_fig4a(fig4a, Path(args.out) / "images" / "report_fig4a_diversity.png")
 
+
+def short_tables(args, ds: Dataset, report: dict, models: dict, held_out, train_w, rng: np.random.Generator) -> None:
     with timed("short-range outputs"):
         train_pairs, test_pairs = pairs_of(ds, train_w, args.pairs, rng), pairs_of(ds, held_out, args.pairs, rng)
         train_out = {n: outputs_of(m, ds, train_w, train_pairs) for n, m in models.items()}
@@ -228,7 +239,8 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--cache", default=str(cache_dir()))
     parser.add_argument("--out", default="docs")
-    parser.add_argument("--only", choices=["short", "long"])
+    parser.add_argument("--only", choices=["short", "long", "fig4a"], help="fig4a: only Fig. 4a of the short range")
+    parser.add_argument("--no-fig4a", action="store_true", help="the short range without Fig. 4a")
     args = parser.parse_args()
     torch.set_num_threads(1)
     ds = Dataset.load(args.cache)
@@ -237,12 +249,13 @@ def main() -> None:
     path = out / "report.json"
     report = json.loads(path.read_text()) if path.is_file() else {}
     if args.only != "long":
-        short_range(args, ds, report)
-    if args.only != "short":
+        short_range(args, ds, report, fig4a_part=not args.no_fig4a, tables=args.only != "fig4a")
+    if args.only is None:
         long_range(args, ds, report)
     report["wall_seconds"] = {**report.get("wall_seconds", {}), **WALL}
-    settings = {k: v for k, v in vars(args).items() if k != "only"}
-    for part in ("short", "long") if args.only is None else (args.only,):
+    settings = {k: v for k, v in vars(args).items() if k not in ("only", "no_fig4a")}
+    parts = {None: ("short", "fig4a", "long"), "short": ("short",) if args.no_fig4a else ("short", "fig4a")}
+    for part in parts.get(args.only, (args.only,)):
         report.setdefault("settings", {})[part] = settings
     path.write_text(json.dumps(report, indent=1))
     print(f"wrote {path}")
