@@ -19,7 +19,10 @@ held-out gaps of 40 frames; every random choice is seeded (--seed, default 0).
   and the imitation demonstration.
 
 Usage: python scripts/report.py [--baselines DIR] [--style-fractions DIR] [--pairs 200] [--out docs]
-(--style-fractions: a folder with style_10/, style_30/, style_50/ model.pt of ours for Fig. 4a.)
+(--style-fractions: a folder with style_10/, style_30/, style_50/ model.pt of ours for Fig. 4a; a
+baseline's fraction model that is not found keeps the figure of the earlier report.json, so that
+the baselines need not be retrained when only ours changes; --only fig4a and --no-fig4a run Fig. 4a
+alone or the short range without it.)
 """
 
 from __future__ import annotations
@@ -49,7 +52,7 @@ from hsn_sim.generator.features import window_features
 from hsn_sim.generator.interp import InterpModel, blend_seams
 from hsn_sim.generator.style import StyleModel
 from hsn_sim.generator.train_interp import generate, transition_clips
-from hsn_sim.metrics import bone_length_error, jerk
+from hsn_sim.metrics import bone_length_error
 from hsn_sim.motion import FPS, Motion
 from hsn_sim.paths import cache_dir, policies_dir
 
@@ -84,13 +87,7 @@ def features_of(motions: list[Motion]) -> np.ndarray:
     return np.stack([window_features(m) for m in motions]).astype(np.float32)
 
 
-def feasibility_row(motions: list[Motion]) -> dict:
-    row = feasibility_of(motions)
-    row["jerk"] = float(np.mean([jerk(m.positions, m.fps) for m in motions]))
-    return row
-
-
-def short_range(args, ds: Dataset, report: dict) -> None:
+def short_range(args, ds: Dataset, report: dict, fig4a_part: bool = True, tables: bool = True) -> None:
     rng = np.random.default_rng(args.seed)
     b = Path(args.baselines)
     models = {
@@ -100,6 +97,14 @@ def short_range(args, ds: Dataset, report: dict) -> None:
     }
     held_out, train_w = full_windows(ds, "held_out"), full_windows(ds, "train", stride=30)
 
+    if fig4a_part:
+        fig4a_diversity(args, ds, report, models, held_out)
+    if tables:
+        short_tables(args, ds, report, models, held_out, train_w, rng)
+
+
+def fig4a_diversity(args, ds: Dataset, report: dict, models: dict, held_out) -> None:
+    b = Path(args.baselines)
     with timed("fig4a diversity"):
         loaders = {"ours": StyleModel.load, "deepsyn": DeepSyn.load, "quaternet": QuaterNet.load}
         fig4a: dict = {name: {} for name in models}
@@ -113,7 +118,10 @@ def short_range(args, ds: Dataset, report: dict) -> None:
                         if name == "ours" and args.style_fractions
                         else b / f"{name}_{pct}"
                     )
-                    if not (folder / "model.pt").is_file():
+                    if not (folder / "model.pt").is_file():  # a baseline not here: the earlier report's figure stands
+                        earlier = report.get("fig4a_diversity_m", {}).get(name, {}).get(str(pct))
+                        if earlier is not None and name != "ours":
+                            fig4a[name][pct] = earlier
                         continue
                     model = load(folder / "model.pt")
                 fig4a[name][pct] = diversity(
@@ -122,6 +130,8 @@ def short_range(args, ds: Dataset, report: dict) -> None:
         report["fig4a_diversity_m"] = fig4a
         plot_fig4a(fig4a, Path(args.out) / "images" / "report_fig4a_diversity.png")
 
+
+def short_tables(args, ds: Dataset, report: dict, models: dict, held_out, train_w, rng: np.random.Generator) -> None:
     with timed("short-range outputs"):
         train_pairs, test_pairs = pairs_of(ds, train_w, args.pairs, rng), pairs_of(ds, held_out, args.pairs, rng)
         train_out = {n: outputs_of(m, ds, train_w, train_pairs) for n, m in models.items()}
@@ -153,8 +163,8 @@ def short_range(args, ds: Dataset, report: dict) -> None:
         report["fvd_like"]["real D_R half vs half"] = frechet_distance(real[order[:half]], real[order[half:]])
 
     with timed("short-range feasibility"):
-        report["feasibility_short_range"] = {n: feasibility_row(o) for n, o in test_out.items()}
-        report["feasibility_short_range"]["real D_R windows"] = feasibility_row(
+        report["feasibility_short_range"] = {n: feasibility_of(o) for n, o in test_out.items()}
+        report["feasibility_short_range"]["real D_R windows"] = feasibility_of(
             [ds.window_motion(held_out[a]) for a, _ in test_pairs]
         )
     report["short_range_pairs"] = args.pairs
@@ -195,7 +205,7 @@ def long_range(args, ds: Dataset, report: dict) -> None:
         rows = {}
         for k, inner in list(predictions.items()) + [("real D_R gaps", clips[:, 2:n])]:
             seqs = torch.cat([clips[:, :2], inner, clips[:, n:]], 1).double().numpy()
-            rows[k] = feasibility_row([Motion(s, FPS) for s in seqs])
+            rows[k] = feasibility_of([Motion(s, FPS) for s in seqs])
         report["feasibility_transitions"] = rows
 
 
@@ -229,7 +239,8 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--cache", default=str(cache_dir()))
     parser.add_argument("--out", default="docs")
-    parser.add_argument("--only", choices=["short", "long"])
+    parser.add_argument("--only", choices=["short", "long", "fig4a"], help="fig4a: only Fig. 4a of the short range")
+    parser.add_argument("--no-fig4a", action="store_true", help="the short range without Fig. 4a")
     args = parser.parse_args()
     torch.set_num_threads(1)
     ds = Dataset.load(args.cache)
@@ -238,12 +249,13 @@ def main() -> None:
     path = out / "report.json"
     report = json.loads(path.read_text()) if path.is_file() else {}
     if args.only != "long":
-        short_range(args, ds, report)
-    if args.only != "short":
+        short_range(args, ds, report, fig4a_part=not args.no_fig4a, tables=args.only != "fig4a")
+    if args.only is None:
         long_range(args, ds, report)
     report["wall_seconds"] = {**report.get("wall_seconds", {}), **WALL}
-    settings = {k: v for k, v in vars(args).items() if k != "only"}
-    for part in ("short", "long") if args.only is None else (args.only,):
+    settings = {k: v for k, v in vars(args).items() if k not in ("only", "no_fig4a")}
+    parts = {None: ("short", "fig4a", "long"), "short": ("short",) if args.no_fig4a else ("short", "fig4a")}
+    for part in parts.get(args.only, (args.only,)):
         report.setdefault("settings", {})[part] = settings
     path.write_text(json.dumps(report, indent=1))
     print(f"wrote {path}")
