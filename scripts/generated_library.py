@@ -81,9 +81,10 @@ def controller_sequence(generator: HierarchicalGenerator, rng: np.random.Generat
     queue = GoalQueue(start[-1, 0, :2], goals, None)
     buffer = ReferenceBuffer(start, HUMANOID)
     planner.fill(buffer, queue, 10**9, int(round(hold * 30)), [])
-    return buffer.clip if not frames or len(buffer) <= frames else Clip(
-        name=buffer.clip.name, **{f: getattr(buffer.clip, f)[:frames] for f in CLIP_FIELDS}, fps=buffer.clip.fps
-    )
+    clip = buffer.clip
+    if frames and len(clip) > frames:
+        clip = Clip(name=clip.name, **{f: getattr(clip, f)[:frames] for f in CLIP_FIELDS}, fps=clip.fps)
+    return clip
 
 
 def main() -> None:

@@ -50,7 +50,9 @@ def test_the_controller_stands_as_the_people_of_its_data_stand():
     steps = np.repeat(base[None], 20, axis=0)
     steps[:, :, 0] += np.arange(20)[:, None] * 0.05  # 1.5 m/s: neither end stands still
     walking = Motion(steps, 30.0)
-    dataset = Dataset.from_motions([held(base, 1.0, (3.0, 4.0)), held(crouched, -2.0, (1.0, 0.0)), held(lower, 0.5, (0, 0)), walking])
+    dataset = Dataset.from_motions(
+        [held(base, 1.0, (3.0, 4.0)), held(crouched, -2.0, (1.0, 0.0)), held(lower, 0.5, (0, 0)), walking]
+    )
     pose = data_standing_pose(dataset)  # each still clip gives its first and last frame: the mean is 0.117 m down
     np.testing.assert_allclose(pose, lower, atol=1e-5)  # at the origin, facing +X
     assert data_standing_pose(Dataset.from_motions([walking])) is None
@@ -220,7 +222,11 @@ def test_the_environment_takes_its_reference_through_one_method(version):
     from hsn_sim.envs.tracking.references import held, standing_pose
 
     clip = held(standing_pose(), 2.0)
-    env = TrackingEnvV0(MotionLibrary([clip]), termination_distance=np.inf) if version == "v0" else TrackingEnv(MotionLibrary([clip]))
+    env = (
+        TrackingEnvV0(MotionLibrary([clip]), termination_distance=np.inf)
+        if version == "v0"
+        else TrackingEnv(MotionLibrary([clip]))
+    )
     env.reset(options={"clip": 0, "frame": 10})
     longer = held(standing_pose(), 3.0)
     env.set_reference(longer, dropped=4)

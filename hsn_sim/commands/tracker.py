@@ -276,8 +276,10 @@ def add_parsers(train, evaluate, export) -> None:
     p.add_argument("--cache", help=f"dataset cache (default: ${CACHE_ENV} or the user cache folder)")
     p.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     p.add_argument(
-        "--learning-rate", type=float, help="PPO's initial learning rate, decaying linearly (default: TrackerConfig's; with --resume the run "
-        "goes on at this rate)"
+        "--learning-rate",
+        type=float,
+        help="PPO's initial learning rate, decaying linearly (default: TrackerConfig's; with --resume the run "
+        "goes on at this rate)",
     )
     p.add_argument("--phase", action="store_true", help="DeepMimic's one-clip mode: the clip's phase is observed")
     p.add_argument(
