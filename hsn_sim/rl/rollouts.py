@@ -86,8 +86,8 @@ def track_clips(
                     outcome[i] = (bool(out["fell"][i] or error is not None), error)
                     bar.update(1)
             for i in np.flatnonzero(~active):  # finished environments go on stepping, ignored: keep them valid
-                if core.frame[i] >= bank.length(group[i]) - 1:
-                    core.reset_env(i, group[i], 0)
+                if core.frame[i] >= bank.length(group[i]) - 1 or out["terminated"][i]:
+                    core.reset_env(i, group[i], 0)  # (a fallen one left to step can blow up, and MuJoCo says so)
             obs = core.observe()
         core.close()
         for i, k in enumerate(group):
