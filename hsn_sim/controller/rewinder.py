@@ -19,7 +19,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from hsn_sim.envs.track import CONTROL_HZ, EnvState
+from hsn_sim.envs.track import CONTROL_HZ
+from hsn_sim.envs.tracking.state import EnvState
 
 SAME_FALL_SECONDS = 1.0  # a fall this soon after the last one (or before it) is a retry of that one
 

@@ -65,6 +65,7 @@ import mujoco
 import numpy as np
 
 from hsn_sim.envs.library import Clip, MotionLibrary, body_velocities
+from hsn_sim.envs.tracking.state import PHYSICS_STATE, EnvState
 from hsn_sim.sim.model import load_humanoid
 
 OBS_LAYOUT_VERSION = 1
@@ -106,18 +107,6 @@ def _heading(rot: np.ndarray) -> np.ndarray:
     n = np.hypot(fx, fy)
     c, s = (fx / n, fy / n) if n > 1e-9 else (1.0, 0.0)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-PHYSICS_STATE = mujoco.mjtState.mjSTATE_INTEGRATION  # all that mj_step reads: positions, velocities, controls, warm start
-
-
-@dataclass(frozen=True)
-class EnvState:
-    physics: np.ndarray
-    clip_index: int
-    frame: int
-    warnings: np.ndarray  # MuJoCo's own counters (data.warning.number), restored with the state
-    ended: str | None = None
 
 
 class TrackingEnv(gym.Env):
@@ -291,7 +280,7 @@ class TrackingEnv(gym.Env):
         mujoco.mj_setState(self.model, self.data, state.physics, PHYSICS_STATE)
         mujoco.mj_forward(self.model, self.data)
         self.data.warning.number[:] = state.warnings
-        self.clip_index, self.frame, self._ended = state.clip_index, state.frame, state.ended
+        self.clip_index, self.frame, self._ended = state.clip, state.frame, state.ended
         self._warnings = self._warning_count()
         self._update_state()
 

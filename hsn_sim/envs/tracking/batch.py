@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import copy
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -21,21 +20,8 @@ from hsn_sim.envs.library import _cross
 from hsn_sim.envs.tracking import observations, rewards, terminations
 from hsn_sim.envs.tracking.config import TrackingConfig
 from hsn_sim.envs.tracking.motions import ReferenceBank, StartSampler
-from hsn_sim.envs.tracking.state import SimState
+from hsn_sim.envs.tracking.state import PHYSICS_STATE, EnvState, SimState
 from hsn_sim.sim.model import load_humanoid
-
-PHYSICS_STATE = mujoco.mjtState.mjSTATE_INTEGRATION  # all that mj_step reads
-
-
-@dataclass(frozen=True)
-class EnvState:
-    """One environment's state as the next step depends on it (rewinding); the bank is not part of it."""
-
-    physics: np.ndarray
-    clip: int
-    frame: int
-    warnings: np.ndarray  # MuJoCo's own counters (data.warning.number), restored with the state
-    ended: str | None = None  # why the episode ended, for the gymnasium env
 
 
 def _is_index(value) -> bool:

@@ -1,12 +1,27 @@
 """What the reward, observation and termination terms read: the simulated character and its reference
-frame, each as arrays over a batch of n environments."""
+frame, each as arrays over a batch of n environments; and one environment's state as its next step
+depends on it (for rewinding, in Track-v0 and Track-v1 alike)."""
 
 from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
+
+PHYSICS_STATE = mujoco.mjtState.mjSTATE_INTEGRATION  # all that mj_step reads: positions, velocities, controls, warm start
+
+
+@dataclass(frozen=True)
+class EnvState:
+    """One environment's state as the next step depends on it; the reference it tracks is not part of it."""
+
+    physics: np.ndarray
+    clip: int
+    frame: int
+    warnings: np.ndarray  # MuJoCo's own counters (data.warning.number), restored with the state
+    ended: str | None = None  # why the episode ended, for the gymnasium envs
 
 
 @dataclass
