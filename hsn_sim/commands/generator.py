@@ -184,6 +184,14 @@ def cmd_eval_interp(args) -> int:
     return 0
 
 
+def _training_run_options(p, kind: str) -> None:
+    """The options every generator training takes: seed, device, resuming and where its runs go."""
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
+    p.add_argument("--resume", help="run folder to continue from its last epoch")
+    p.add_argument("--log-folder", default="runs", help=f"runs go to LOG_FOLDER/{kind}/run_N")
+
+
 def add_parsers(sub, train, evaluate) -> None:
     p = train.add_parser("style", help="the short-range content/style model on the cache's training windows")
     p.add_argument("--data", help=f"dataset cache (default: ${CACHE_ENV} or the user cache folder)")
@@ -214,10 +222,7 @@ def add_parsers(sub, train, evaluate) -> None:
     p.add_argument("--learning-rate", type=float, default=5e-4)
     p.add_argument("--lr-decay", type=float, default=0.97, help="learning rate factor per epoch")
     p.add_argument("--snapshot-every", type=int, default=0, help="keep the model as epoch_N.pt every N epochs")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
-    p.add_argument("--resume", help="run folder to continue from its last epoch")
-    p.add_argument("--log-folder", default="runs", help="runs go to LOG_FOLDER/style/run_N")
+    _training_run_options(p, "style")
     p.set_defaults(func=cmd_train_style)
 
     p = train.add_parser("interp", help="the transition interpolator on the cache's training clips")
@@ -226,10 +231,7 @@ def add_parsers(sub, train, evaluate) -> None:
     p.add_argument("--parameterisation", default="bones", choices=["bones", "positions"], help="positions: the ablation")
     p.add_argument("--frames", type=int, default=40, help="transition length N (frames, both end states included)")
     p.add_argument("--no-adversarial", action="store_true", help="ablation: train with L_pos only")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
-    p.add_argument("--resume", help="run folder to continue from its last epoch")
-    p.add_argument("--log-folder", default="runs", help="runs go to LOG_FOLDER/interp/run_N")
+    _training_run_options(p, "interp")
     p.set_defaults(func=cmd_train_interp)
 
     p = sub.add_parser("generate", help="long motion through ground goals or random sub-goals (the full generator)")
