@@ -5,8 +5,9 @@ Each 30 Hz step the controller keeps the reference buffer (:mod:`~hsn_sim.contro
 towards the next goal of the queue, :mod:`~hsn_sim.controller.goals`, or into standing when none is
 left), asks the policy for an action on the tracker's observation and advances the physics by one
 control step through the tracking environment its policy was trained in
-(:mod:`~hsn_sim.controller.tracker`), which reads the buffer through its one ``set_reference``. New goals may arrive at any time (:meth:`Controller.set_goals`): the buffer is cut a
-few frames after the playhead (the frames the policy already looks at stay) and replanned from there.
+(:mod:`~hsn_sim.controller.tracker`), which reads the buffer through its one ``set_reference``. New
+goals may arrive at any time (:meth:`Controller.set_goals`): the buffer is cut a few frames after the
+playhead (the frames the policy already looks at stay) and replanned from there.
 A fall is undone by the rewinder (:mod:`~hsn_sim.controller.rewinder`) when the controller has a
 policy of its own; in training (:mod:`hsn_sim.controller.env`) the falls are what the policy learns
 from. A fall kept is counted; with ``reset_on_fall`` the character is put back onto the reference.

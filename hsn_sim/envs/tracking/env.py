@@ -9,9 +9,10 @@ import gymnasium as gym
 import numpy as np
 
 from hsn_sim.envs.library import Clip, MotionLibrary
-from hsn_sim.envs.tracking.batch import EnvState, TrackingBatch
+from hsn_sim.envs.tracking.batch import TrackingBatch
 from hsn_sim.envs.tracking.config import DEFAULT_CONFIG, TrackingConfig
 from hsn_sim.envs.tracking.motions import ReferenceBank
+from hsn_sim.envs.tracking.state import EnvState
 from hsn_sim.envs.tracking.vec_env import spaces
 
 
