@@ -14,7 +14,7 @@ import hsn_sim  # noqa: F401  (registers the environments)
 from hsn_sim.envs.library import MotionLibrary
 from hsn_sim.envs.tracking import BatchedTrackingEnv, TrackingConfig, TrackingEnv
 from hsn_sim.envs.tracking import rewards as R
-from hsn_sim.envs.tracking.config import NO_PERTURBATIONS, RewardConfig, SamplingConfig, Term
+from hsn_sim.envs.tracking.config import NO_PERTURBATIONS, RewardConfig, SamplingConfig, TerminationConfig, Term
 from hsn_sim.envs.tracking.motions import ReferenceBank, StartSampler
 from hsn_sim.envs.tracking.references import held, packaged_library, standing_pose
 from hsn_sim.envs.tracking.state import RefFrame, SimState
@@ -97,10 +97,22 @@ def test_config_round_trips_through_json():
     assert [d.split(":")[0] for d in TrackingConfig().differences(config)] == ["reward.terms"]
     with pytest.raises(ValueError, match="unknown setting"):
         TrackingConfig.from_dict({"physics": {"physics_hz": 120, "warp": 3}})
-    with pytest.raises(ValueError, match="unknown reward term.*known: \\['com'"):
+    with pytest.raises(ValueError, match="unknown reward term.*known: \\['body_position', 'com'"):
         RewardConfig(terms=(Term("posture", 1.0, 1.0),))
     with pytest.raises(ValueError, match="multiple of control_hz"):
         TrackingConfig.from_dict({"physics": {"physics_hz": 100}})
+
+
+def test_merged_changes_only_the_settings_named():
+    base = TrackingConfig()
+    terms = [{"name": "body_position", "weight": 0.5, "scale": 100.0}]
+    merged = base.merged({"termination": {"distance": 0.3}, "reward": {"terms": terms}})
+    assert sorted(d.split(":")[0] for d in base.differences(merged)) == ["reward.terms", "termination.distance"]
+    assert merged.termination == TerminationConfig(distance=0.3) and merged.reward.terms == (Term("body_position", 0.5, 100.0),)
+    with pytest.raises(ValueError, match="task.termination: unknown setting.*'distnce'"):
+        base.merged({"termination": {"distnce": 0.3}})
+    with pytest.raises(ValueError, match="unknown reward term"):
+        base.merged({"reward": {"terms": [{"name": "posture", "weight": 1.0, "scale": 1.0}]}})
 
 
 def _states(n=1):
@@ -141,6 +153,8 @@ def test_reward_terms_on_hand_computed_cases():
     sim.foot_vel[0] = [[0.3, 0.4, 5.0], [1.0, 0.0, 0.0]]  # vertical speed does not count
     sim.foot_contact[0] = [True, False]  # a foot in the air may move
     assert R.foot_slip(sim, ref)[0] == pytest.approx(0.25)
+    # every body, in the world: pelvis 0.25 m^2 + left wrist 0.01 m^2 over 21 bodies
+    assert R.body_position(sim, ref)[0] == pytest.approx(0.26 / 21)
     terms = (Term("pose", 0.5, 2.0), Term("com", 0.25, 10.0))
     values = R.reward_terms(terms, sim, ref)
     assert values[0] == pytest.approx([np.exp(-0.28), np.exp(-2.5)])
@@ -307,12 +321,36 @@ def test_a_resume_goes_on_at_a_changed_learning_rate_and_logs_it(tmp_path):
     run = tmp_path / "Track-v1_1"
     run.mkdir()
     (run / "config.yml").write_text(yaml.safe_dump({"motions": "a.npz", "learning_rate": 2e-4, "timesteps": 100}))
-    args = argparse.Namespace(motions=None, eval_motions=None, learning_rate=1e-4, ray=None, ray_workers=None)
+    args = argparse.Namespace(motions=None, eval_motions=None, learning_rate=1e-4, task=None, ray=None, ray_workers=None)
     _change_run_settings(run, args, tmp_path, tmp_path)
     config = saved_config(run, None)
     assert config.learning_rate == 1e-4 and config.motions == "a.npz"
     assert learning_rate_schedule(config)(0.5) == pytest.approx(0.5e-4)
     assert "'learning_rate': 0.0001" in (run / "changes.log").read_text()
+
+
+def test_a_resume_goes_on_with_changed_task_settings_but_keeps_its_observation(tmp_path):
+    import argparse
+
+    import yaml
+
+    from hsn_sim.commands.tracker import _change_run_settings
+    from hsn_sim.rl.train import saved_config
+
+    run = tmp_path / "Track-v1_1"
+    run.mkdir()
+    (run / "config.yml").write_text(yaml.safe_dump({"motions": "a.npz", "timesteps": 100, "task": TrackingConfig().to_dict()}))
+    task = tmp_path / "task.yml"
+    task.write_text("termination: {distance: 0.3}\nreward:\n  terms:\n  - {name: body_position, weight: 1.0, scale: 100.0}\n")
+    args = argparse.Namespace(motions=None, eval_motions=None, learning_rate=None, task=str(task), ray=None, ray_workers=None)
+    _change_run_settings(run, args, tmp_path, tmp_path)
+    tracking = saved_config(run, None).tracking
+    assert tracking.termination.distance == 0.3 and tracking.reward.names == ("body_position",)
+    assert tracking.observation == TrackingConfig().observation
+    assert "termination.distance: 0.5 != 0.3" in (run / "changes.log").read_text()
+    task.write_text("observation: {future_frames: 3}\n")
+    with pytest.raises(ValueError, match="keeps its observation"):
+        _change_run_settings(run, args, tmp_path, tmp_path)
 
 
 def test_restoring_a_saved_state_replays_exactly_and_forgets_later_warnings(library):

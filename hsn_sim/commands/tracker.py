@@ -47,15 +47,44 @@ def _library_path(spec: str, split: str, log_folder: Path, cache: Path) -> str:
     return str(out)
 
 
+def _task_overrides(path: str | None) -> dict | None:
+    """The settings of a ``--task`` file: YAML, a part of the task's tree (``TrackingConfig.to_dict``)."""
+    if path is None:
+        return None
+    import yaml
+
+    try:
+        overrides = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError) as e:
+        raise ValueError(f"--task {path}: {e}") from None
+    if not isinstance(overrides, dict):
+        raise ValueError(f"--task {path}: expected a mapping of settings such as 'reward: {{terms: [...]}}'")
+    return overrides
+
+
+def _resumed_task(saved: dict, overrides: dict, path: str) -> tuple[dict, list[str]]:
+    """The run's task with ``overrides`` applied, and what changed; the observation must stay (the
+    policy's inputs)."""
+    from hsn_sim.envs.tracking import TrackingConfig
+
+    before = TrackingConfig.from_dict(saved)
+    after = before.merged(overrides, where=f"--task {path}")
+    if after.observation != before.observation:
+        raise ValueError(f"--task {path}: a resumed run keeps its observation (the policy's inputs); start a new run")
+    return after.to_dict(), before.differences(after)
+
+
 def _change_run_settings(run: Path, args, log_folder: Path, cache: Path) -> None:
-    """A resumed run continues on other libraries, at another learning rate or on another Ray cluster
-    (config.yml updated; the change logged in changes.log)."""
+    """A resumed run continues on other libraries, at another learning rate, with other task settings
+    (``--task``) or on another Ray cluster (config.yml updated; the change logged in changes.log)."""
     import time
 
     import yaml
 
     saved = yaml.safe_load((run / "config.yml").read_text())
     changed = {}
+    if args.task:
+        changed["task"], differences = _resumed_task(saved["task"], _task_overrides(args.task), args.task)
     if args.motions:
         changed["motions"] = _library_path(args.motions, "train", log_folder, cache)
     if args.eval_motions:
@@ -65,8 +94,9 @@ def _change_run_settings(run: Path, args, log_folder: Path, cache: Path) -> None
     if args.ray:
         changed.update(ray=args.ray, **({"ray_workers": args.ray_workers} if args.ray_workers else {}))
     (run / "config.yml").write_text(yaml.safe_dump({**saved, **changed}, sort_keys=False))
+    logged = {**changed, **({"task": differences} if args.task else {})}
     with open(run / "changes.log", "a") as f:
-        f.write(f"{time.strftime('%Y-%m-%d %H:%M:%S')} {changed}\n")
+        f.write(f"{time.strftime('%Y-%m-%d %H:%M:%S')} {logged}\n")
 
 
 ROLLOUT_SAMPLES = 4096  # Track-v1: samples per PPO rollout whatever --n-envs (TrackerConfig's 64 envs x 64 steps)
@@ -107,6 +137,12 @@ def cmd_train_tracker(args) -> int:
 
         task = TrackingConfig.from_dict(config.task)
         config.task = task.replace(observation=ObservationConfig(far_frames=tuple(args.far_frames), phase=args.phase)).to_dict()
+    if args.task and not args.resume:
+        if not v1:
+            raise ValueError("--task sets Track-v1's settings; Track-v0 has none to set")
+        from hsn_sim.envs.tracking import TrackingConfig
+
+        config.task = TrackingConfig.from_dict(config.task).merged(_task_overrides(args.task), f"--task {args.task}").to_dict()
     resume = args.resume
     if resume and (Path(resume) / "policy.json").is_file():  # an exported policy (a milestone): a new run from it
         from hsn_sim.rl.train import run_from_policy
@@ -114,7 +150,7 @@ def cmd_train_tracker(args) -> int:
         motions_path = _library_path(args.motions, "train", log_folder, cache) if args.motions else None
         eval_path = _library_path(args.eval_motions, "held_out", log_folder, cache) if args.eval_motions else None
         resume = str(run_from_policy(Path(resume), log_folder, motions_path, eval_path))
-    if resume and (args.motions or args.eval_motions or args.learning_rate or args.ray):
+    if resume and (args.motions or args.eval_motions or args.learning_rate or args.task or args.ray):
         _change_run_settings(Path(resume), args, log_folder, cache)
     run = train_tracker(config, resume=resume, timesteps=args.timesteps)
     print(f"run folder: {run}")
@@ -280,6 +316,11 @@ def add_parsers(train, evaluate, export) -> None:
         type=float,
         help="PPO's initial learning rate, decaying linearly (default: TrackerConfig's; with --resume the run "
         "goes on at this rate)",
+    )
+    p.add_argument(
+        "--task",
+        help="YAML file of Track-v1 settings to change (a part of policy.json's task tree, e.g. reward terms or "
+        "termination distance); with --resume the run goes on with them (its observation cannot change)",
     )
     p.add_argument("--phase", action="store_true", help="DeepMimic's one-clip mode: the clip's phase is observed")
     p.add_argument(

@@ -143,6 +143,11 @@ class TrackingConfig:
     def replace(self, **parts) -> TrackingConfig:
         return dataclasses.replace(self, **parts)
 
+    def merged(self, overrides: dict, where: str = "task") -> TrackingConfig:
+        """This config with the settings ``overrides`` names changed: a partial :meth:`to_dict`, in which a
+        list (the reward terms) replaces the whole list; unknown keys are refused, naming them."""
+        return TrackingConfig.from_dict(_merge(self.to_dict(), overrides, where))
+
     def differences(self, other: TrackingConfig) -> list[str]:
         """``section.key: mine != other's`` for every setting that differs."""
         return _diff(self.to_dict(), other.to_dict(), "")
@@ -167,6 +172,18 @@ def _build(cls, data, where: str):
         else:
             kwargs[name] = _build(kind, value, f"{where}.{name}") if kind else _tupled(value)
     return cls(**kwargs)
+
+
+def _merge(base: dict, overrides, where: str) -> dict:
+    if not isinstance(overrides, dict):
+        raise ValueError(f"{where}: expected a mapping of settings, got {overrides!r}")
+    unknown = sorted(set(overrides) - set(base))
+    if unknown:
+        raise ValueError(f"{where}: unknown setting(s) {unknown}; known: {sorted(base)}")
+    out = dict(base)
+    for key, value in overrides.items():
+        out[key] = _merge(base[key], value, f"{where}.{key}") if isinstance(base[key], dict) else value
+    return out
 
 
 def _tupled(value):

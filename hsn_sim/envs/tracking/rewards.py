@@ -2,7 +2,9 @@
 (n,) that the reward turns into ``weight * exp(-scale * error)`` (:mod:`hsn_sim.envs.tracking.config`).
 
 The first five are DeepMimic's (Peng et al. 2018, with its code's weights and scales); ``foot_slip``
-penalises a foot that slides while it touches the floor (skating is what trackers' users measure).
+penalises a foot that slides while it touches the floor (skating is what trackers' users measure);
+``body_position`` is PHC's main term (Luo et al. 2023: weight 0.5, scale 100), every body's position in
+the world, so that drifting off the reference's path costs as much as a wrong pose.
 """
 
 from __future__ import annotations
@@ -50,13 +52,18 @@ def com(sim: SimState, ref: RefFrame) -> np.ndarray:
     return squared_norm(ref.com_vel - sim.com_vel, 1)
 
 
+def body_position(sim: SimState, ref: RefFrame) -> np.ndarray:
+    """Mean over bodies of |p_ref - p|^2 in the world frame, m^2."""
+    return squared_norm(ref.body_pos - sim.body_pos, 2) / sim.body_pos.shape[1]
+
+
 def foot_slip(sim: SimState, ref: RefFrame) -> np.ndarray:
     """Sum over feet touching the floor of their horizontal speed squared, (m/s)^2."""
     horizontal = sim.foot_vel[:, :, :2]
     return (squared_norm(horizontal, 1) * sim.foot_contact).sum(-1)
 
 
-REWARDS = {f.__name__: f for f in (pose, velocity, end_effector, root, com, foot_slip)}
+REWARDS = {f.__name__: f for f in (pose, velocity, end_effector, root, com, foot_slip, body_position)}
 
 
 def check_names(names) -> None:
