@@ -14,7 +14,7 @@ import hsn_sim  # noqa: F401  (registers the environments)
 from hsn_sim.envs.library import MotionLibrary
 from hsn_sim.envs.tracking import BatchedTrackingEnv, TrackingConfig, TrackingEnv
 from hsn_sim.envs.tracking import rewards as R
-from hsn_sim.envs.tracking.config import NO_PERTURBATIONS, RewardConfig, SamplingConfig, TerminationConfig, Term
+from hsn_sim.envs.tracking.config import NO_PERTURBATIONS, RewardConfig, SamplingConfig, Term, TerminationConfig
 from hsn_sim.envs.tracking.motions import ReferenceBank, StartSampler
 from hsn_sim.envs.tracking.references import held, packaged_library, standing_pose
 from hsn_sim.envs.tracking.state import RefFrame, SimState
