@@ -143,6 +143,32 @@ def test_a_far_goal_is_planned_in_legs(generator):
     assert np.linalg.norm(c.positions[:, 0, :2] - goal, axis=1).min() < 0.5
 
 
+def test_a_goal_passed_without_reaching_it_is_planned_for_again(generator):
+    goal = np.array([2.5, 0.0])
+    config = ControllerConfig(recentre_rate=0.0, goal_radius=0.01, reset_on_fall=True, rewind_seconds=0.0)
+    c = Controller(generator, ZeroPolicy(), goals=[goal], seed=0, config=config)
+    arrival, grace = c.queue.arrival[0], int(config.missed_goal_seconds * 30)
+    assert np.linalg.norm(c.positions[arrival, 0, :2] - goal) < 0.5  # where the first plan arrives
+    while c.log.missed_goal_replans == 0:
+        assert c.frame + c.buffer.trimmed <= arrival + grace
+        c.step()
+    assert c.frame + c.buffer.trimmed == arrival + grace + 1  # the first step past the grace
+    assert c.queue.arrival[0] > c.frame and c.planned_goals == 1
+    ahead = c.positions[c.frame :, 0, :2]
+    assert np.linalg.norm(ahead - goal, axis=1).min() < 0.5  # the new plan leads back to the goal
+
+
+def test_a_goal_queue_tells_a_passed_goal_from_one_ahead():
+    from hsn_sim.controller.goals import GoalQueue
+
+    q = GoalQueue(np.zeros(2), [[2.0, 0.0], [4.0, 0.0]], None)
+    assert not q.missed(100, 30)  # nothing planned yet
+    q.planned, q.arrival[0] = 1, 50
+    assert not q.missed(80, 30) and q.missed(81, 30)
+    q.measure(np.array([1.9, 0.0]), 2.7, 0.5)  # reached: the next goal is not planned yet
+    assert not q.missed(200, 30)
+
+
 # --- rewinding a fall, with the shipped tracker and generator (they walk; the tests shove) ---
 @pytest.fixture(scope="module")
 def shipped(imported):

@@ -74,8 +74,9 @@ def scenario_time_limit(start_xy: np.ndarray, goals: np.ndarray) -> float:
 
 
 class GoalQueue:
-    """``points`` (K, 2), ``reached`` (the time each was reached, or None), ``closest`` (m) and ``planned``
-    (how many the reference already leads to). Goals are reached in order."""
+    """``points`` (K, 2), ``reached`` (the time each was reached, or None), ``closest`` (m), ``planned``
+    (how many the reference already leads to) and ``arrival`` (the frame, counted from the run's first, at
+    which the reference's plan arrives at each planned goal). Goals are reached in order."""
 
     def __init__(
         self,
@@ -92,6 +93,7 @@ class GoalQueue:
         self.points = check_goal_list(start_xy, np.asarray(goals, dtype=float).reshape(-1, 2), duration)
         self.reached: list[float | None] = [None] * len(self.points)
         self.closest = [np.inf] * len(self.points)
+        self.arrival: list[int | None] = [None] * len(self.points)
         self.planned = 0
 
     def __len__(self) -> int:
@@ -120,6 +122,7 @@ class GoalQueue:
         self.points = np.concatenate([self.points[done], new]) if done else new
         self.reached = [self.reached[k] for k in done] + [None] * len(new)
         self.closest = [self.closest[k] for k in done] + [np.inf] * len(new)
+        self.arrival = [self.arrival[k] for k in done] + [None] * len(new)
         self.planned = len(done)
 
     def keep_fed(self, start_xy: np.ndarray, add_goal: Callable[[np.ndarray], None]) -> None:
@@ -134,6 +137,7 @@ class GoalQueue:
                 self.points = np.vstack([self.points, check_goal_list(last, goal, None)])
                 self.reached.append(None)
                 self.closest.append(np.inf)
+                self.arrival.append(None)
             else:
                 add_goal(goal)
 
@@ -147,14 +151,21 @@ class GoalQueue:
                 if dist < radius and all(r is not None for r in self.reached[:k]):
                     self.reached[k] = t
 
-    def state(self) -> tuple[list, list, int]:
-        return list(self.reached), list(self.closest), self.planned
+    def missed(self, frame: int, grace: int) -> bool:
+        """Whether the next goal was passed: the reference arrived there more than ``grace`` frames before
+        ``frame`` (counted from the run's first) and the character did not come within the radius."""
+        k = self.reached.index(None) if None in self.reached else len(self)
+        return k < self.planned and self.arrival[k] is not None and frame > self.arrival[k] + grace
 
-    def restore(self, state: tuple[list, list, int]) -> None:
+    def state(self) -> tuple[list, list, list, int]:
+        return list(self.reached), list(self.closest), list(self.arrival), self.planned
+
+    def restore(self, state: tuple[list, list, list, int]) -> None:
         """Back to a :meth:`state`; goals fed since stay, not reached."""
-        reached, closest, planned = state
+        reached, closest, arrival, planned = state
         more = len(self) - len(reached)
         self.reached, self.closest = list(reached) + [None] * more, list(closest) + [np.inf] * more
+        self.arrival = list(arrival) + [None] * more
         self.planned = planned
 
     def report(self) -> list[dict]:

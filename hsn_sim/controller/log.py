@@ -83,6 +83,7 @@ class ControllerLog:
     falls: int = 0  # falls kept
     rewinds: int = 0  # rewinds made: a fall that comes back within a second is rewound again, and each counts
     underruns: int = 0
+    missed_goal_replans: int = 0  # plans made again towards a goal the character passed (a rewind keeps them)
     physics_errors: list = field(default_factory=list)
 
     def record(self, qpos: np.ndarray, reference_frame: int, info: dict) -> None:
@@ -131,5 +132,6 @@ class ControllerLog:
                 "max": 1000 * float(np.max(plans)) if plans else None,
             },
             "underruns": self.underruns,
+            "missed_goal_replans": self.missed_goal_replans,
             "feasibility": {k: feas[k] for k in ("skate_speed", "skate_ratio", "penetration", "floating", "jerk") if k in feas},
         }

@@ -7,7 +7,9 @@ left), asks the policy for an action on the tracker's observation and advances t
 control step through the tracking environment its policy was trained in
 (:mod:`~hsn_sim.controller.tracker`), which reads the buffer through its one ``set_reference``. New
 goals may arrive at any time (:meth:`Controller.set_goals`): the buffer is cut a few frames after the
-playhead (the frames the policy already looks at stay) and replanned from there.
+playhead (the frames the policy already looks at stay) and replanned from there; so is it when the
+character passes a goal without reaching it (the reference went through it, but recentring follows the
+character's drift), ``missed_goal_seconds`` after the reference arrived there.
 A fall is undone by the rewinder (:mod:`~hsn_sim.controller.rewinder`) when the controller has a
 policy of its own; in training (:mod:`hsn_sim.controller.env`) the falls are what the policy learns
 from. A fall kept is counted; with ``reset_on_fall`` the character is put back onto the reference.
@@ -176,6 +178,9 @@ class Controller:
         fell = info.get("fell", False) or "physics_error" in info
         t = len(self.log.qpos) / CONTROL_HZ
         self.queue.measure(qpos[:2], t, self.config.goal_radius)
+        if self.queue.missed(self.frame + self.buffer.trimmed, int(self.config.missed_goal_seconds * CONTROL_HZ)):
+            self.log.missed_goal_replans += 1  # the character drifted past it: the reference turns back to it
+            self.replan()
         rewound = fell and self.rewinding and self.rewinder.undo_fall(self)
         kept = fell and not rewound
         if kept:

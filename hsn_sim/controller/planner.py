@@ -140,6 +140,8 @@ class Planner:
             )
             positions = eased(plan.positions, start=buffer.at_rest, stop=last_leg and goals.planned + 1 == len(goals))
             buffer.append(positions[1:])  # its first frame is the state it started from
+            if last_leg:
+                goals.arrival[goals.planned] = buffer.trimmed + len(buffer) - 1
             goals.planned += last_leg
             if goals.planned == len(goals):
                 buffer.append(self.stop(buffer.positions[-2:]))
