@@ -41,7 +41,7 @@ def main() -> None:
                     archive.extractfile(member).read()
         reference = time.perf_counter() - start
     figures = {
-        "path": str(path),
+        "input": path.name,  # the file measured (its folder is the machine's)
         "motion_files": len(report.clips),
         "frames": frames,
         "failed": len(report.failed),

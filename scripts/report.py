@@ -253,7 +253,12 @@ def main() -> None:
     if args.only is None:
         long_range(args, ds, report)
     report["wall_seconds"] = {**report.get("wall_seconds", {}), **WALL}
-    settings = {k: v for k, v in vars(args).items() if k not in ("only", "no_fig4a")}
+    # folders by name only: where they lie is the machine's, not the report's
+    settings = {
+        k: Path(v).name if isinstance(v, str) and Path(v).is_absolute() else v
+        for k, v in vars(args).items()
+        if k not in ("only", "no_fig4a")
+    }
     parts = {None: ("short", "fig4a", "long"), "short": ("short",) if args.no_fig4a else ("short", "fig4a")}
     for part in parts.get(args.only, (args.only,)):
         report.setdefault("settings", {})[part] = settings
