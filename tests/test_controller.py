@@ -165,8 +165,11 @@ def test_a_goal_queue_tells_a_passed_goal_from_one_ahead():
     assert not q.missed(100, 30)  # nothing planned yet
     q.planned, q.arrival[0] = 1, 50
     assert not q.missed(80, 30) and q.missed(81, 30)
+    q.unplan_pending()  # replanning: no arrival until a new plan leads there
+    assert q.planned == 0 and q.arrival == [None, None] and not q.missed(200, 30)
+    q.planned, q.arrival[0] = 1, 150
     q.measure(np.array([1.9, 0.0]), 2.7, 0.5)  # reached: the next goal is not planned yet
-    assert not q.missed(200, 30)
+    assert not q.missed(300, 30)
 
 
 # --- rewinding a fall, with the shipped tracker and generator (they walk; the tests shove) ---

@@ -151,6 +151,11 @@ class GoalQueue:
                 if dist < radius and all(r is not None for r in self.reached[:k]):
                     self.reached[k] = t
 
+    def unplan_pending(self) -> None:
+        """The goals not reached yet are to be planned again (goals are reached in order)."""
+        self.planned = sum(t is not None for t in self.reached)
+        self.arrival[self.planned :] = [None] * (len(self) - self.planned)
+
     def missed(self, frame: int, grace: int) -> bool:
         """Whether the next goal was passed: the reference arrived there more than ``grace`` frames before
         ``frame`` (counted from the run's first) and the character did not come within the radius."""

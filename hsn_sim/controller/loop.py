@@ -126,7 +126,7 @@ class Controller:
     def replan(self) -> None:
         """Cut the buffer a few frames after the playhead (the frames the policy looks at stay) and plan
         from there towards the goals not reached yet."""
-        self.queue.planned = sum(t is not None for t in self.queue.reached)  # reached in order
+        self.queue.unplan_pending()
         self.buffer.truncate(self.frame + self.horizon + self.config.keep_after_replan)
         self._fill()
 
