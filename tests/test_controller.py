@@ -175,11 +175,12 @@ def test_a_goal_queue_tells_a_passed_goal_from_one_ahead():
 # --- rewinding a fall, with the shipped tracker and generator (they walk; the tests shove) ---
 @pytest.fixture(scope="module")
 def shipped(imported):
-    from hsn_sim.controller.setup import CONTROLLER_POLICY, controller_generator
+    from hsn_sim.controller.setup import controller_generator
     from hsn_sim.paths import policies_dir
     from hsn_sim.rl.policy import TrackerPolicy
 
-    return controller_generator(imported[0]), TrackerPolicy.load(policies_dir() / CONTROLLER_POLICY)
+    # a Track-v0 tracker: the shoves below collapse it through Track-v0's servo ranges
+    return controller_generator(imported[0]), TrackerPolicy.load(policies_dir() / "tracker_controller")
 
 
 def walking_start(generator, goals, seed: int = 0):

@@ -16,7 +16,8 @@ from hsn_sim.generator.search import MemoryBank
 from hsn_sim.sim.model import load_humanoid
 from hsn_sim.sim.recording import Recording
 
-STILL = dict(recentre_rate=0.0, rewind_seconds=0.0)  # the plan as planned: not carried after the character
+# the plan as planned: not carried after the character, nor planned again towards a goal it misses
+STILL = dict(recentre_rate=0.0, rewind_seconds=0.0, missed_goal_seconds=float("inf"))
 
 
 @pytest.fixture(scope="module")

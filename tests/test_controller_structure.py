@@ -40,7 +40,7 @@ def test_the_set_up_imports_without_the_command_line():
     )
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=False)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == "tracker_controller"
+    assert out.stdout.strip() == "tracker"
 
 
 def test_parts_and_command_line_stay_small():

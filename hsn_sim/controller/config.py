@@ -11,7 +11,7 @@ import numpy as np
 class ControllerConfig:
     lookahead: float = 2.0  # s of reference kept ahead of the playhead
     goal_radius: float = 0.5  # m: a goal counts as reached when the pelvis passes this close
-    missed_goal_seconds: float = 1.0  # a goal not reached this long after the reference arrived there is planned for again
+    missed_goal_seconds: float = 1.0  # s after the reference arrived at a goal not reached: planned again (inf: never)
     reset_on_fall: bool = False
     keep_after_replan: int = 3  # frames after the playhead kept when goals change
     hold_frames: int = 45  # frames of standing appended after the stop, and whenever the reference runs out

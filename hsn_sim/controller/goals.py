@@ -156,7 +156,7 @@ class GoalQueue:
         self.planned = sum(t is not None for t in self.reached)
         self.arrival[self.planned :] = [None] * (len(self) - self.planned)
 
-    def missed(self, frame: int, grace: int) -> bool:
+    def missed(self, frame: int, grace: float) -> bool:
         """Whether the next goal was passed: the reference arrived there more than ``grace`` frames before
         ``frame`` (counted from the run's first) and the character did not come within the radius."""
         k = self.reached.index(None) if None in self.reached else len(self)

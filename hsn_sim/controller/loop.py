@@ -178,7 +178,7 @@ class Controller:
         fell = info.get("fell", False) or "physics_error" in info
         t = len(self.log.qpos) / CONTROL_HZ
         self.queue.measure(qpos[:2], t, self.config.goal_radius)
-        if self.queue.missed(self.frame + self.buffer.trimmed, int(self.config.missed_goal_seconds * CONTROL_HZ)):
+        if self.queue.missed(self.frame + self.buffer.trimmed, self.config.missed_goal_seconds * CONTROL_HZ):
             self.log.missed_goal_replans += 1  # the character drifted past it: the reference turns back to it
             self.replan()
         rewound = fell and self.rewinding and self.rewinder.undo_fall(self)

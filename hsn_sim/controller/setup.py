@@ -6,7 +6,10 @@ from __future__ import annotations
 from pathlib import Path
 
 CONTROLLER_INTERP = "interp10"  # short transitions: a tracker stalls in the 40-frame ones (they glide instead of stepping)
-CONTROLLER_POLICY = "tracker_controller"  # the tracker trained on in the controller's own loop
+# The Track-v1 tracker, the one policy of the demo, the controller and `hsn-sim eval tracker`; the Track-v0
+# policies/tracker_controller (trained on in the controller's own loop) completes about as many scenarios
+# (seeds 10,000-10,019 without rewinding: 11 of 20 against 12 of 20; see the README).
+CONTROLLER_POLICY = "tracker"
 
 # Walking styles left out of the controller's memory bank by default (style label prefixes): today's tracker
 # falls far more often after a transition into them. Over 719 transitions of seeds 100-179, windows of

@@ -1,4 +1,4 @@
-motions: v1_train_ctrl.npz
+motions: v1_train_ctrl40.npz
 eval_motions: v1_validation.npz
 env_id: hsn_sim/Track-v1
 task:
@@ -12,23 +12,26 @@ task:
   reward:
     terms:
     - name: pose
-      weight: 0.5
+      weight: 0.35
       scale: 2.0
     - name: velocity
       weight: 0.05
       scale: 0.1
     - name: end_effector
-      weight: 0.15
+      weight: 0.1
       scale: 40.0
     - name: root
-      weight: 0.2
+      weight: 0.1
       scale: 5.0
     - name: com
-      weight: 0.1
+      weight: 0.05
       scale: 10.0
     - name: foot_slip
       weight: 0.1
       scale: 5.0
+    - name: body_position
+      weight: 0.25
+      scale: 100.0
   termination:
     distance: 0.5
     ground_contact: true
@@ -64,7 +67,7 @@ n_envs: 64
 threads: 2
 seed: 0
 log_folder: runs
-learning_rate: 0.0001
+learning_rate: 3.0e-05
 target_kl: 0.1
 n_steps: 64
 batch_size: 2048
