@@ -100,7 +100,7 @@ def test_a_model_of_another_version_is_refused(windows, tmp_path):
     blob = torch.load(tmp_path / "m.pt", weights_only=False)
     blob["model_version"] = MODEL_VERSION + 1
     torch.save(blob, tmp_path / "new.pt")
-    with pytest.raises(ValueError, match=rf"version {MODEL_VERSION + 1}.*needs version 3 or {MODEL_VERSION}"):
+    with pytest.raises(ValueError, match=rf"version {MODEL_VERSION + 1}.*needs version 3 or 4 or {MODEL_VERSION}"):
         StyleModel.load(tmp_path / "new.pt")
     (tmp_path / "junk.pt").write_bytes(b"not a model")
     with pytest.raises(ValueError, match="junk.pt: not a hsn_sim style model"):
@@ -184,7 +184,7 @@ def test_a_version_3_file_loads_as_per_frame_style_and_unpooled_content(windows,
     torch.testing.assert_close(old.net.decode(*old.encode(x)), model.net.decode(*model.encode(x)))
     blob["model_version"] = 2
     torch.save(blob, tmp_path / "v2.pt")
-    with pytest.raises(ValueError, match="version 2, this hsn_sim needs version 3 or 4; retrain it"):
+    with pytest.raises(ValueError, match="version 2, this hsn_sim needs version 3 or 4 or 5; retrain it"):
         StyleModel.load(tmp_path / "v2.pt")
 
 
@@ -255,3 +255,139 @@ def test_output_low_pass_is_a_gaussian_filter_of_the_decoder_output():
         np.testing.assert_allclose(smooth.decode(h_c, h_s).numpy(), expected, atol=1e-5)
     with pytest.raises(ValueError, match="output_smoothing -1"):
         StyleTransferNet(StyleNetConfig(output_smoothing=-1))
+
+
+def test_a_version_4_file_loads_without_style_modulation(windows, tmp_path):
+    """Version 4 had no style modulation: its files load with style_modulation=False, same outputs."""
+    model = tiny_model(windows[0])
+    model.save(tmp_path / "m.pt")
+    blob = torch.load(tmp_path / "m.pt", weights_only=False)
+    blob["model_version"] = 4
+    del blob["config"]["style_modulation"]
+    torch.save(blob, tmp_path / "v4.pt")
+    old = StyleModel.load(tmp_path / "v4.pt")
+    assert old.net.config.style_modulation is False and not hasattr(old.net, "modulation")
+    x = model.normalize(torch.as_tensor(windows[0][:2]))
+    torch.testing.assert_close(old.net.decode(*old.encode(x)), model.net.decode(*model.encode(x)))
+
+
+def test_style_modulation_starts_as_the_identity_and_reads_only_the_mean_style(windows):
+    """A new modulation is zero: the network decodes as the same weights without it. Trained (random
+    here), it changes the output, and per-frame style features with the same mean still decode alike."""
+    from hsn_sim.generator.style import StyleModulation
+
+    feats, _ = windows
+    normalizer = Normalizer.fit(feats)
+    torch.manual_seed(0)
+    plain = StyleModel(StyleTransferNet(TINY), normalizer)
+    modulated = StyleModel(StyleTransferNet(StyleNetConfig(**{**TINY.__dict__, "style_modulation": True})), normalizer)
+    missing, unexpected = modulated.net.load_state_dict(plain.net.state_dict(), strict=False)
+    assert not unexpected and missing and all(k.startswith("modulation.") for k in missing)
+    x = plain.normalize(torch.as_tensor(feats[:3]))
+    h_c, h_s = plain.encode(x)
+    with torch.no_grad():
+        torch.testing.assert_close(modulated.net.decode(h_c, h_s), plain.net.decode(h_c, h_s))
+        for layer in modulated.net.modulation:
+            torch.nn.init.normal_(layer.linear.weight, std=0.3)
+        out = modulated.net.decode(h_c, h_s)
+        assert not torch.allclose(out, plain.net.decode(h_c, h_s), atol=1e-3)
+        flat = h_s.mean(1, keepdim=True).expand_as(h_s)
+        torch.testing.assert_close(out, modulated.net.decode(h_c, flat[:, :9]))
+    assert out.shape == x.shape
+    layer = StyleModulation(4, 6)
+    with torch.no_grad():
+        layer.linear.bias.copy_(torch.tensor([1.0] * 6 + [0.5] * 6))  # gamma 1, beta 0.5: x * 2 + 0.5
+        h = torch.randn(2, 6, 5)
+        torch.testing.assert_close(layer(h, torch.zeros(2, 4)), 2 * h + 0.5)
+
+
+def test_gradient_reversal_negates_and_scales_the_gradient():
+    from hsn_sim.generator.style_critics import reverse_gradient
+
+    x = torch.randn(3, 4, requires_grad=True)
+    y = reverse_gradient(x, 0.7)
+    torch.testing.assert_close(y, x)
+    (y * torch.arange(4.0)).sum().backward()
+    torch.testing.assert_close(x.grad, -0.7 * torch.arange(4.0).expand(3, 4))
+
+
+def test_critics_read_codes_and_motions_and_skip_unlabelled_windows():
+    from hsn_sim.generator.style_critics import UNLABELLED, CodeAdversary, StyleDiscriminator
+
+    torch.manual_seed(0)
+    frames = CodeAdversary(16, 5, temporal=True)
+    clip = CodeAdversary(32, 7, temporal=False)
+    assert frames(torch.randn(4, 120, 16), 1.0).shape == (4, 5)
+    assert clip(torch.randn(4, 32), 1.0).shape == (4, 7)
+    labels = torch.tensor([0, UNLABELLED, 3, UNLABELLED])
+    ce, accuracy = frames.loss(torch.randn(4, 120, 16), labels, 1.0)
+    assert torch.isfinite(ce) and 0 <= accuracy <= 1
+    # the unlabelled items do not count: the loss is that of the labelled ones alone
+    code = torch.randn(4, 120, 16)
+    torch.testing.assert_close(frames.loss(code, labels, 1.0)[0], frames.loss(code[[0, 2]], labels[[0, 2]], 1.0)[0])
+    assert frames.loss(code, torch.full((4,), UNLABELLED), 1.0)[0] == 0
+    disc = StyleDiscriminator(5)
+    x = torch.randn(4, 120, N_FEATURES)
+    scores = disc(x, torch.tensor([0, 1, 2, 4]))
+    assert scores.shape == (4,)
+    # one output per label: an item's score is its label's output
+    torch.testing.assert_close(disc(x, torch.tensor([2, 2, 2, 2]))[2], scores[2])
+    assert torch.isfinite(disc.loss(x, labels, x, labels)) and torch.isfinite(disc.generator_loss(x, labels))
+    assert disc.generator_loss(x, torch.full((4,), UNLABELLED)) == 0
+
+
+def test_training_with_critics_from_an_initial_model_resumes_exactly(dataset, imported, tmp_path):
+    """The adversaries, the discriminator and its optimiser are saved for resumption; a run started from
+    a model file (init_model) begins at its weights, a style modulation it lacks at zero."""
+    from hsn_sim.generator.train_style import init_weights, window_labels
+
+    cache = imported[0]
+    feats, clips = training_windows(dataset, "train", 0.02, seed=0, stride=60)
+    classes, labels = window_labels(dataset, clips, "style")
+    assert classes == sorted(classes) and labels.shape == (len(clips),) and labels.max() < len(classes)
+    start = tiny_model(feats)
+    start.save(tmp_path / "start.pt")
+    modulated = StyleNetConfig(**{**TINY.__dict__, "style_modulation": True})
+    net = StyleTransferNet(modulated)
+    init_weights(net, start)
+    x = start.normalize(torch.as_tensor(feats[:2]))
+    with torch.no_grad():
+        torch.testing.assert_close(net.decode(*StyleModel(net, start.normalizer).encode(x)), start.net.decode(*start.encode(x)))
+    with pytest.raises(ValueError, match="does not fit"):
+        init_weights(StyleTransferNet(StyleNetConfig(**{**TINY.__dict__, "content_channels": 4})), start)
+    config = StyleTrainConfig(
+        cache=str(cache),
+        epochs=2,
+        fraction=0.02,
+        stride=60,
+        content_adversary=0.5,
+        style_adversary=0.5,
+        discriminator_weight=0.1,
+        discriminator_labels="style-content",
+        init_model=str(tmp_path / "start.pt"),
+        log_folder=str(tmp_path / "a"),
+    )
+    run_a = train_style(config, progress=False, net_config=modulated)
+    config_b = StyleTrainConfig(**{**config.__dict__, "epochs": 1, "log_folder": str(tmp_path / "b")})
+    run_b = train_style(config_b, progress=False, net_config=modulated)
+    run_b = train_style(StyleTrainConfig(**{**config_b.__dict__, "epochs": 2}), resume=str(run_b), progress=False)
+    a, b = StyleModel.load(run_a / "model.pt"), StyleModel.load(run_b / "model.pt")
+    assert a.net.config.style_modulation and a.meta["discriminator_weight"] == 0.1
+    for (name, pa), pb in zip(a.net.state_dict().items(), b.net.state_dict().values(), strict=True):
+        torch.testing.assert_close(pa, pb, rtol=0, atol=0, msg=name)
+
+
+def test_discriminator_labels_pair_the_sources_style_with_the_contents_content():
+    from hsn_sim.generator.style_critics import UNLABELLED
+    from hsn_sim.generator.train_style import DiscriminatorLabels
+
+    style, content = torch.tensor([0, 1, 1, UNLABELLED]), torch.tensor([2, 0, 1, UNLABELLED])
+    seen = {(0, 2), (1, 0), (1, 1), (0, 0), (0, 1)}
+    joint = DiscriminatorLabels(style, content, 3, True, seen)
+    assert joint.classes(2) == 6
+    idx = torch.tensor([0, 1, 2, 3])
+    assert joint.real(idx).tolist() == [2, 3, 4, UNLABELLED]
+    pair = torch.tensor([1, 0, 0, 2])  # item 0 takes item 1's style (1) with its content (2): a pair no window has
+    assert joint.fake(idx, pair).tolist() == [UNLABELLED, 0 * 3 + 0, 0 * 3 + 1, UNLABELLED]
+    only_style = DiscriminatorLabels(style, content, 3, False, seen)
+    assert only_style.classes(2) == 2 and only_style.fake(idx, pair).tolist() == [1, 0, 0, 1]

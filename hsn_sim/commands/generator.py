@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +25,11 @@ def cmd_train_style(args) -> int:
         transfer_loss=not args.no_transfer_loss,
         foot_weight=args.foot_weight,
         snapshot_every=args.snapshot_every,
+        content_adversary=args.content_adversary,
+        style_adversary=args.style_adversary,
+        discriminator_weight=args.discriminator_weight,
+        discriminator_labels=args.discriminator_labels,
+        init_model=args.init_model,
         seed=args.seed,
         device=args.device,
         log_folder=args.log_folder,
@@ -33,6 +39,7 @@ def cmd_train_style(args) -> int:
         "style_pool": args.style_pool,
         "content_pool": args.content_pool,
         "output_smoothing": args.output_smoothing,
+        "style_modulation": args.style_modulation,
     }
     net_config = StyleNetConfig(**{k: v for k, v in given.items() if v is not None})
     run = train_style(config, resume=args.resume, net_config=net_config)
@@ -222,6 +229,37 @@ def add_parsers(sub, train, evaluate) -> None:
     p.add_argument("--learning-rate", type=float, default=5e-4)
     p.add_argument("--lr-decay", type=float, default=0.97, help="learning rate factor per epoch")
     p.add_argument("--snapshot-every", type=int, default=0, help="keep the model as epoch_N.pt every N epochs")
+    p.add_argument(
+        "--style-modulation",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="the clip's mean style code also scales and shifts the decoder's layers (default: no, the paper's)",
+    )
+    p.add_argument(
+        "--content-adversary",
+        type=float,
+        default=0.0,
+        help="gradient-reversal weight of a style adversary on the content code (uses D_T style labels; 0: none)",
+    )
+    p.add_argument(
+        "--style-adversary",
+        type=float,
+        default=0.0,
+        help="gradient-reversal weight of a content adversary on the style code (uses D_T content labels; 0: none)",
+    )
+    p.add_argument(
+        "--discriminator-weight",
+        type=float,
+        default=0.0,
+        help="weight of a style-label-conditioned real/fake discriminator on transfer outputs (D_T labels; 0: none)",
+    )
+    p.add_argument(
+        "--discriminator-labels",
+        choices=["style", "style-content"],
+        default="style",
+        help="the discriminator's outputs: one per style label (default) or per style and content pair",
+    )
+    p.add_argument("--init-model", help="start from this style model's weights and feature statistics")
     _training_run_options(p, "style")
     p.set_defaults(func=cmd_train_style)
 

@@ -66,11 +66,15 @@ from hsn_sim.motion import Motion, contacts_of_soles, rotation_z, sole_points
 from hsn_sim.paths import policies_dir
 from hsn_sim.retarget import fit_skeleton
 
-MODEL_VERSION = 4  # 4: the style code pooled over time, the content code pooled over blocks of frames
-# 3: the content code's route channels are configurable (default: the ground path). A version-3 file
-# loads as the version-4 network with per-frame style and unpooled content, which is what it was.
-READS_VERSIONS = (3, 4)
-VERSION_3_CONFIG = {"style_pool": "frame", "content_pool": 1, "output_smoothing": 0.0}
+MODEL_VERSION = 5  # 5: the pooled style code may also modulate the decoder's layers (style_modulation)
+# 4: the style code pooled over time, the content code pooled over blocks of frames
+# 3: the content code's route channels are configurable (default: the ground path). Older files load
+# as the version-5 network with what they were: version 4 without modulation, version 3 also with
+# per-frame style and unpooled content.
+READS_VERSIONS = (3, 4, 5)
+VERSION_4_CONFIG = {"style_modulation": False}
+VERSION_3_CONFIG = {**VERSION_4_CONFIG, "style_pool": "frame", "content_pool": 1, "output_smoothing": 0.0}
+OLDER_CONFIGS = {3: VERSION_3_CONFIG, 4: VERSION_4_CONFIG}
 WINDOW = 120
 
 MIN_TRANSFER_FRAMES = 2  # the encoders' normalisation needs two frames
@@ -87,6 +91,7 @@ class StyleNetConfig:
     style_pool: str = "mean"  # the style code the decoder reads: "mean" over the clip's frames, or per "frame" (the paper's)
     content_pool: int = 4  # the content code averaged over blocks of this many frames and interpolated back (1: per frame)
     output_smoothing: float = 1.0  # standard deviation (frames) of a fixed Gaussian low-pass on the decoder's output (0: none)
+    style_modulation: bool = False  # the clip's mean style code also scales and shifts the decoder's layers (StyleModulation)
 
 
 STYLE_POOLS = ("frame", "mean")
@@ -114,6 +119,22 @@ class BilinearFusion(nn.Module):
         c, o, s = self.weight.shape
         outer = (h_c[..., :, None] * h_s[..., None, :]).flatten(-2)  # (..., C_ctn * C_sty)
         return outer @ self.weight.permute(0, 2, 1).reshape(c * s, o)
+
+
+class StyleModulation(nn.Module):
+    """Scale and shift per channel of a decoder layer from the clip's mean style code (AdaIN-like, without
+    the normalisation): x (B, C, T) -> x * (1 + gamma(s)) + beta(s). Zero-initialised, so that a new
+    modulation leaves the layer as it was (a network trained without it can be trained on with it)."""
+
+    def __init__(self, style_channels: int, channels: int):
+        super().__init__()
+        self.linear = nn.Linear(style_channels, 2 * channels)
+        nn.init.zeros_(self.linear.weight)
+        nn.init.zeros_(self.linear.bias)
+
+    def forward(self, x: torch.Tensor, style: torch.Tensor) -> torch.Tensor:
+        gamma, beta = self.linear(style).unsqueeze(-1).chunk(2, dim=1)  # (B, C, 1) each
+        return x * (1 + gamma) + beta
 
 
 class StyleTransferNet(nn.Module):
@@ -150,6 +171,10 @@ class StyleTransferNet(nn.Module):
             nn.LeakyReLU(0.2),
             nn.Conv1d(c.decoder_hidden, N_FEATURES, 3, padding=1),
         )
+        if c.style_modulation:  # before each of the decoder's convolutions: the fused input and the hidden layer
+            self.modulation = nn.ModuleList(
+                [StyleModulation(c.style_channels, c.fused_channels), StyleModulation(c.style_channels, c.decoder_hidden)]
+            )
 
     # All tensors are (B, T, C); convolutions run on (B, C, T).
     def content(self, x: torch.Tensor, route_norm: torch.Tensor) -> torch.Tensor:
@@ -169,10 +194,16 @@ class StyleTransferNet(nn.Module):
         """Output features for content codes (B, T, .) and per-frame style features (B, T_s, C_sty);
         with ``style_pool="mean"`` the style is their mean over T_s, the same at every frame, and
         T_s may differ from T; per frame, T_s must be T."""
+        pooled = h_s.mean(1)  # (B, C_sty)
         if self.config.style_pool == "mean":
-            h_s = h_s.mean(1, keepdim=True).expand(-1, h_c.shape[1], -1)
-        fused = self.bilinear(h_c, h_s)
-        out = self.decoder(fused.transpose(1, 2))  # (B, 65, T)
+            h_s = pooled[:, None].expand(-1, h_c.shape[1], -1)
+        fused = self.bilinear(h_c, h_s).transpose(1, 2)  # (B, C_out, T)
+        if self.config.style_modulation:
+            first, activation, last = self.decoder
+            hidden = activation(first(self.modulation[0](fused, pooled)))
+            out = last(self.modulation[1](hidden, pooled))
+        else:
+            out = self.decoder(fused)  # (B, 65, T)
         if len(self.smoothing_kernel) > 1:  # the same low-pass on every channel, ends padded with their values
             r = len(self.smoothing_kernel) // 2
             padded = nn.functional.pad(out, (r, r), mode="replicate")
@@ -274,11 +305,16 @@ class StyleModel(FeatureCodec):
         generator: torch.Generator | None = None,
         transfer_loss: bool = True,
         foot_weight: float = 0.0,
+        tensors: dict | None = None,
     ) -> dict:
         """Every loss term for a batch x (B, T, 65, normalised); ``pair[b]`` is the style source of b for L_trn.
         ``foot_weight``: weight of L_foot, the foot sliding of the reconstruction and of the transfer
-        output where x's feet are planted (ours; 0: the paper's objective)."""
+        output where x's feet are planted (ours; 0: the paper's objective). A dict given as ``tensors``
+        receives the codes "content" and "style" of x and, with L_trn, the transfer output "transfer"
+        (for the training-only critics of :mod:`hsn_sim.generator.style_critics`)."""
         h_c, h_s = self.encode(x)
+        if tensors is not None:
+            tensors.update(content=h_c, style=h_s)
         rec = self.net.decode(h_c, h_s)
         T = x.shape[1]
         i = torch.randint(0, T, (x.shape[0],), generator=generator)
@@ -294,6 +330,8 @@ class StyleModel(FeatureCodec):
         if transfer_loss:
             h_s_other = h_s[pair]
             out = self.net.decode(h_c, h_s_other)
+            if tensors is not None:
+                tensors["transfer"] = out
             c_hat, s_hat = self.encode(out)
             terms["trn"] = torch.mean((c_hat - h_c) ** 2) + torch.mean((gram(s_hat) - gram(h_s_other)) ** 2)
             if contacts is not None:
@@ -359,7 +397,7 @@ class StyleModel(FeatureCodec):
     @classmethod
     def load(cls, path: str | Path) -> StyleModel:
         blob = load_model(path, "hsn_sim.style", READS_VERSIONS, "style model")
-        config = {**VERSION_3_CONFIG, **blob["config"]} if blob["model_version"] == 3 else blob["config"]
+        config = {**OLDER_CONFIGS.get(blob["model_version"], {}), **blob["config"]}
         net = StyleTransferNet(StyleNetConfig(**config))
         net.load_state_dict(blob["state_dict"])
         return cls(net, Normalizer.from_dict(blob["normalizer"]), blob["fps"], blob.get("meta"))

@@ -5,6 +5,14 @@ optimiser, scheduler, epoch and random states, for exact resumption), ``model.pt
 rewritten after every epoch so that a stopped run leaves a usable model; its meta says how many
 epochs it has) and ``epoch_<N>.pt`` every ``snapshot_every`` epochs. Deterministic for a fixed seed
 on CPU (one thread, deterministic algorithms).
+
+Beside the paper's losses (``StyleModel.losses``), optional training-only critics that read the
+windows' style and content labels (:mod:`hsn_sim.generator.style_critics`): ``content_adversary``
+and ``style_adversary`` (gradient-reversal weights of a style adversary on the content code and of
+a content adversary on the clip's style code) and ``discriminator_weight`` (the weight of a
+label-conditioned real/fake discriminator's term on the transfer outputs). ``init_model`` starts the
+network from a saved model's weights (layers it lacks, a new style modulation, start as in a new
+network) and its feature statistics.
 """
 
 from __future__ import annotations
@@ -18,10 +26,12 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from torch import nn
 
 from hsn_sim.data.dataset import Dataset
 from hsn_sim.generator.features import Normalizer, window_features
 from hsn_sim.generator.style import WINDOW, StyleModel, StyleNetConfig, StyleTransferNet
+from hsn_sim.generator.style_critics import UNLABELLED, CodeAdversary, StyleDiscriminator
 
 
 @dataclass
@@ -37,6 +47,12 @@ class StyleTrainConfig:
     transfer_loss: bool = True
     foot_weight: float = 0.0  # weight of L_foot (StyleModel.losses); 0: the paper's objective
     snapshot_every: int = 0  # also keep model.pt as epoch_<N>.pt every this many epochs (0: never)
+    content_adversary: float = 0.0  # gradient-reversal weight of a style adversary on the content code (0: none)
+    style_adversary: float = 0.0  # gradient-reversal weight of a content adversary on the mean style code (0: none)
+    discriminator_weight: float = 0.0  # weight of the label-conditioned discriminator's term (0: none)
+    discriminator_learning_rate: float = 2e-4
+    discriminator_labels: str = "style"  # the discriminator's outputs: one per "style" or per "style-content" pair
+    init_model: str | None = None  # start from this model file's weights and feature statistics
     seed: int = 0
     device: str = "cpu"
     log_folder: str = "runs"
@@ -52,6 +68,27 @@ def training_windows(ds: Dataset, split: str, fraction: float, seed: int, stride
         windows = [w for w in windows if w.clip in set(keep.tolist())]
     feats = np.stack([window_features(ds.window_motion(w)) for w in windows]).astype(np.float32)
     return feats, np.array([w.clip for w in windows])
+
+
+def window_labels(ds: Dataset, clip_ids: np.ndarray, key: str) -> tuple[list[str], np.ndarray]:
+    """(sorted label names, (N,) each window's index into them or UNLABELLED) of ``key`` ("style" or
+    "content") of the windows' clips."""
+    names = [getattr(ds.clips[int(c)], key) for c in clip_ids]
+    classes = sorted({n for n in names if n is not None})
+    index = {n: i for i, n in enumerate(classes)}
+    return classes, np.array([index.get(n, UNLABELLED) if n is not None else UNLABELLED for n in names])
+
+
+def init_weights(net: StyleTransferNet, model: StyleModel) -> None:
+    """Copy a saved model's weights into ``net``; only a style modulation that the model lacks may be left
+    as initialised (zero: the saved network's function), anything else that differs is refused."""
+    try:
+        missing, unexpected = net.load_state_dict(model.net.state_dict(), strict=False)
+    except RuntimeError as exc:  # layers of other sizes
+        raise ValueError(f"the initial model does not fit this network: {exc}") from None
+    left = [k for k in missing if not k.startswith("modulation.")]
+    if left or unexpected:
+        raise ValueError(f"the initial model does not fit this network: missing {left}, unexpected {unexpected}")
 
 
 def style_pairs(clip_ids: np.ndarray, generator: torch.Generator) -> torch.Tensor:
@@ -103,17 +140,46 @@ def train_style(
     torch.manual_seed(config.seed)
     ds = Dataset.load(config.cache)
     feats, clip_ids = training_windows(ds, "train", config.fraction, config.seed, config.stride)
-    normalizer = Normalizer.fit(feats)
     net = StyleTransferNet(net_config)
+    if config.init_model:
+        initial = StyleModel.load(config.init_model)
+        init_weights(net, initial)
+        normalizer = initial.normalizer
+    else:
+        normalizer = Normalizer.fit(feats)
     model = StyleModel(net, normalizer)
     x_all = model.normalize(torch.as_tensor(feats))
-    optimizer = torch.optim.Adam(net.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
+    style_classes, style_labels = window_labels(ds, clip_ids, "style")
+    content_classes, content_labels = window_labels(ds, clip_ids, "content")
+    style_labels, content_labels = torch.as_tensor(style_labels), torch.as_tensor(content_labels)
+    critics = nn.ModuleDict()
+    if config.content_adversary > 0:
+        critics["content_code"] = CodeAdversary(net_config.content_channels, len(style_classes), temporal=True)
+    if config.style_adversary > 0:
+        critics["style_code"] = CodeAdversary(net_config.style_channels, len(content_classes), temporal=False)
+    optimizer = torch.optim.Adam(
+        list(net.parameters()) + list(critics.parameters()), lr=config.learning_rate, weight_decay=config.weight_decay
+    )
+    discriminator, d_optimizer = None, None
+    if config.discriminator_labels not in DISCRIMINATOR_LABELS:
+        raise ValueError(f"discriminator_labels {config.discriminator_labels!r}: choose one of {list(DISCRIMINATOR_LABELS)}")
+    real_pairs = set(zip(style_labels.tolist(), content_labels.tolist(), strict=True))
+    d_labels = DiscriminatorLabels(
+        style_labels, content_labels, len(content_classes), config.discriminator_labels == "style-content", real_pairs
+    )
+    if config.discriminator_weight > 0:
+        discriminator = StyleDiscriminator(d_labels.classes(len(style_classes)))
+        d_optimizer = torch.optim.Adam(discriminator.parameters(), lr=config.discriminator_learning_rate, betas=(0.5, 0.999))
     scheduler = torch.optim.lr_scheduler.ExponentialLR(optimizer, gamma=config.lr_decay)
     generator = torch.Generator().manual_seed(config.seed)
     start_epoch, seconds = 0, 0.0
     if resume and (run / "last.pt").is_file():
         state = torch.load(run / "last.pt", weights_only=False)
         net.load_state_dict(state["net"])
+        critics.load_state_dict(state.get("critics", {}))
+        if discriminator is not None:
+            discriminator.load_state_dict(state["discriminator"])
+            d_optimizer.load_state_dict(state["d_optimizer"])
         optimizer.load_state_dict(state["optimizer"])
         scheduler.load_state_dict(state["scheduler"])
         generator.set_state(state["generator"])
@@ -133,16 +199,27 @@ def train_style(
             if len(idx) < 2:
                 continue
             pair = style_pairs(clip_ids[idx.numpy()], generator)
+            tensors: dict = {}
             terms = model.losses(
                 x_all[idx],
                 pair,
                 generator,
                 transfer_loss=config.transfer_loss,
                 foot_weight=config.foot_weight,
+                tensors=tensors,
+            )
+            critic_terms(
+                terms, tensors, config, critics, discriminator, style_labels[idx], content_labels[idx], pair, d_labels, idx
             )
             optimizer.zero_grad()
             terms["total"].backward()
             optimizer.step()
+            if discriminator is not None:
+                d_optimizer.zero_grad()
+                real, fake = d_labels.real(idx), d_labels.fake(idx, pair)
+                terms["disc"] = discriminator.loss(x_all[idx], real, tensors["transfer"], fake)
+                terms["disc"].backward()
+                d_optimizer.step()
             for k, v in terms.items():
                 totals[k] = totals.get(k, 0.0) + v.item() * len(idx)
                 writer.add_scalar(f"losses/{k}", v.item(), step)
@@ -155,6 +232,12 @@ def train_style(
         torch.save(
             {
                 "net": net.state_dict(),
+                "critics": critics.state_dict(),
+                **(
+                    {"discriminator": discriminator.state_dict(), "d_optimizer": d_optimizer.state_dict()}
+                    if discriminator is not None
+                    else {}
+                ),
                 "optimizer": optimizer.state_dict(),
                 "scheduler": scheduler.state_dict(),
                 "generator": generator.get_state(),
@@ -171,6 +254,10 @@ def train_style(
             "fraction": config.fraction,
             "transfer_loss": config.transfer_loss,
             "foot_weight": config.foot_weight,
+            "content_adversary": config.content_adversary,
+            "style_adversary": config.style_adversary,
+            "discriminator_weight": config.discriminator_weight,
+            "init_model": config.init_model,
             "seconds": seconds + time.time() - began,
             "seed": config.seed,
         }
@@ -180,3 +267,71 @@ def train_style(
             trained.save(run / f"epoch_{epoch + 1}.pt")
     writer.close()
     return run
+
+
+DISCRIMINATOR_LABELS = ("style", "style-content")
+
+
+@dataclass
+class DiscriminatorLabels:
+    """The discriminator's output index of real windows (their own labels) and of transfer outputs (the
+    style source's style; with ``joint``, paired with the content's content: "this action in that
+    style"). A style and content pair no training window has is UNLABELLED (no real motion to compare)."""
+
+    style: torch.Tensor  # (N,) style index of every training window
+    content: torch.Tensor  # (N,) content index
+    contents: int  # the number of content labels
+    joint: bool
+    seen: set  # the (style, content) pairs of the training windows
+
+    def classes(self, styles: int) -> int:
+        return styles * self.contents if self.joint else styles
+
+    def _index(self, style: torch.Tensor, content: torch.Tensor) -> torch.Tensor:
+        if not self.joint:
+            return style
+        known = [
+            (s, c) in self.seen and s != UNLABELLED and c != UNLABELLED
+            for s, c in zip(style.tolist(), content.tolist(), strict=True)
+        ]
+        return torch.where(torch.tensor(known, dtype=torch.bool), style * self.contents + content, UNLABELLED)
+
+    def real(self, idx: torch.Tensor) -> torch.Tensor:
+        return self._index(self.style[idx], self.content[idx])
+
+    def fake(self, idx: torch.Tensor, pair: torch.Tensor) -> torch.Tensor:
+        return self._index(self.style[idx][pair], self.content[idx])
+
+
+def critic_terms(
+    terms: dict,
+    tensors: dict,
+    config: StyleTrainConfig,
+    critics: nn.ModuleDict,
+    discriminator: StyleDiscriminator | None,
+    style_labels: torch.Tensor,
+    content_labels: torch.Tensor,
+    pair: torch.Tensor,
+    d_labels: DiscriminatorLabels,
+    idx: torch.Tensor,
+) -> None:
+    """Add the critics' terms to ``terms`` (and to its "total"): the adversaries' cross-entropies (their
+    gradient reversal gives the encoders the negated gradient times their weight), their accuracies
+    (logged only) and the discriminator's generator term on the transfer output."""
+    if "content_code" in critics:
+        code = tensors["content"][..., : config_channels(critics["content_code"])]
+        terms["adv_c"], terms["adv_c_acc"] = critics["content_code"].loss(code, style_labels, config.content_adversary)
+        terms["total"] = terms["total"] + terms["adv_c"]
+    if "style_code" in critics:
+        code = tensors["style"].mean(1)
+        terms["adv_s"], terms["adv_s_acc"] = critics["style_code"].loss(code, content_labels, config.style_adversary)
+        terms["total"] = terms["total"] + terms["adv_s"]
+    if discriminator is not None and "transfer" in tensors:
+        terms["gan"] = discriminator.generator_loss(tensors["transfer"], d_labels.fake(idx, pair))
+        terms["total"] = terms["total"] + config.discriminator_weight * terms["gan"]
+
+
+def config_channels(adversary: CodeAdversary) -> int:
+    """The number of code channels an adversary reads."""
+    first = adversary.body[0]
+    return first.in_channels if isinstance(first, nn.Conv1d) else first.in_features
