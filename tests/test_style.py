@@ -383,11 +383,31 @@ def test_discriminator_labels_pair_the_sources_style_with_the_contents_content()
 
     style, content = torch.tensor([0, 1, 1, UNLABELLED]), torch.tensor([2, 0, 1, UNLABELLED])
     seen = {(0, 2), (1, 0), (1, 1), (0, 0), (0, 1)}
-    joint = DiscriminatorLabels(style, content, 3, True, seen)
-    assert joint.classes(2) == 6
+    joint = DiscriminatorLabels(style, content, 2, 3, "style-content", seen)
+    assert joint.classes() == 6
     idx = torch.tensor([0, 1, 2, 3])
     assert joint.real(idx).tolist() == [2, 3, 4, UNLABELLED]
     pair = torch.tensor([1, 0, 0, 2])  # item 0 takes item 1's style (1) with its content (2): a pair no window has
     assert joint.fake(idx, pair).tolist() == [UNLABELLED, 0 * 3 + 0, 0 * 3 + 1, UNLABELLED]
-    only_style = DiscriminatorLabels(style, content, 3, False, seen)
-    assert only_style.classes(2) == 2 and only_style.fake(idx, pair).tolist() == [1, 0, 0, 1]
+    only_style = DiscriminatorLabels(style, content, 2, 3, "style", seen)
+    assert only_style.classes() == 2 and only_style.fake(idx, pair).tolist() == [1, 0, 0, 1]
+    both = DiscriminatorLabels(style, content, 2, 3, "style+content", seen)
+    assert both.classes() == 5  # two style outputs, then three content outputs
+    assert both.fake(idx, pair).tolist() == [[1, 4], [0, 2], [0, 3], [1, UNLABELLED]]
+
+
+def test_discriminator_judges_each_label_column_and_skips_unlabelled_items():
+    from hsn_sim.generator.style_critics import UNLABELLED, StyleDiscriminator
+
+    torch.manual_seed(0)
+    disc = StyleDiscriminator(5)
+    x = torch.randn(4, 60, N_FEATURES)
+    labels = torch.tensor([[0, 3], [1, UNLABELLED], [UNLABELLED, UNLABELLED], [2, 4]])
+    with torch.no_grad():
+        scores = disc.scores(x)
+        first, second = scores[[0, 1, 3], [0, 1, 2]], scores[[0, 3], [3, 4]]
+        real = (torch.mean((first - 1) ** 2) + torch.mean((second - 1) ** 2)) / 2
+        torch.testing.assert_close(disc.generator_loss(x, labels), real)
+        torch.testing.assert_close(disc.generator_loss(x, labels[:, 0]), torch.mean((first - 1) ** 2))
+        fake = (torch.mean(first**2) + torch.mean(second**2)) / 2
+        torch.testing.assert_close(disc.loss(x, labels, x, labels), real + fake)

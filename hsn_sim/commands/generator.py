@@ -255,9 +255,9 @@ def add_parsers(sub, train, evaluate) -> None:
     )
     p.add_argument(
         "--discriminator-labels",
-        choices=["style", "style-content"],
+        choices=["style", "style-content", "style+content"],
         default="style",
-        help="the discriminator's outputs: one per style label (default) or per style and content pair",
+        help="the discriminator's outputs: one per style (default), per style and content pair, or per style and per content",
     )
     p.add_argument("--init-model", help="start from this style model's weights and feature statistics")
     _training_run_options(p, "style")

@@ -16,7 +16,8 @@ classifiers) to push the codes apart and the outputs towards the style source's 
   style label, as in Aberman et al. 2020, "Unpaired motion style transfer from video to animation"):
   real D_T windows under their own style's output, transfer outputs under their style source's. The
   generator's term asks transfer outputs to pass as real motion of the style source's style
-  (least-squares GAN losses).
+  (least-squares GAN losses). Labels may also come as several columns (an output per style and one
+  per content, say): each column is judged and the terms are averaged.
 """
 
 from __future__ import annotations
@@ -100,22 +101,32 @@ class StyleDiscriminator(nn.Module):
         )
         self.head = nn.Linear(2 * width, classes)
 
+    def scores(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, classes): every output for every item."""
+        return self.head(self.body(x.transpose(1, 2)).mean(-1))
+
     def forward(self, x: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
-        scores = self.head(self.body(x.transpose(1, 2)).mean(-1))  # (B, classes)
-        return scores.gather(1, labels.clamp(min=0)[:, None])[:, 0]
+        return self.scores(x).gather(1, labels.clamp(min=0)[:, None])[:, 0]
+
+    def _term(self, x: torch.Tensor, labels: torch.Tensor, target: float) -> torch.Tensor | None:
+        """Mean over the label columns of ``labels`` ((B,) or (B, K): K outputs per item) of the mean squared
+        distance to ``target`` of the labelled items' outputs; None where no item has a label."""
+        columns = labels[:, None] if labels.dim() == 1 else labels
+        scores = self.scores(x)
+        terms = []
+        for column in columns.T:
+            known = column != UNLABELLED
+            if known.any():
+                terms.append(torch.mean((scores[known].gather(1, column[known][:, None])[:, 0] - target) ** 2))
+        return sum(terms) / len(terms) if terms else None
 
     def loss(self, real: torch.Tensor, real_labels: torch.Tensor, fake: torch.Tensor, fake_labels: torch.Tensor) -> torch.Tensor:
         """The discriminator's least-squares loss: real windows towards 1, outputs (detached) towards 0."""
-        terms = []
-        for x, labels, target in ((real, real_labels, 1.0), (fake.detach(), fake_labels, 0.0)):
-            known = labels != UNLABELLED
-            if known.any():
-                terms.append(torch.mean((self(x[known], labels[known]) - target) ** 2))
+        terms = [self._term(real, real_labels, 1.0), self._term(fake.detach(), fake_labels, 0.0)]
+        terms = [t for t in terms if t is not None]
         return sum(terms) if terms else torch.zeros(())
 
     def generator_loss(self, fake: torch.Tensor, fake_labels: torch.Tensor) -> torch.Tensor:
-        """The generator's least-squares term: outputs towards 1 under their style source's label."""
-        known = fake_labels != UNLABELLED
-        if not known.any():
-            return fake.sum() * 0.0
-        return torch.mean((self(fake[known], fake_labels[known]) - 1.0) ** 2)
+        """The generator's least-squares term: outputs towards 1 under their labels."""
+        term = self._term(fake, fake_labels, 1.0)
+        return fake.sum() * 0.0 if term is None else term

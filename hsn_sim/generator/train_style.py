@@ -51,7 +51,7 @@ class StyleTrainConfig:
     style_adversary: float = 0.0  # gradient-reversal weight of a content adversary on the mean style code (0: none)
     discriminator_weight: float = 0.0  # weight of the label-conditioned discriminator's term (0: none)
     discriminator_learning_rate: float = 2e-4
-    discriminator_labels: str = "style"  # the discriminator's outputs: one per "style" or per "style-content" pair
+    discriminator_labels: str = "style"  # the discriminator's outputs: see DISCRIMINATOR_LABELS
     init_model: str | None = None  # start from this model file's weights and feature statistics
     seed: int = 0
     device: str = "cpu"
@@ -165,10 +165,10 @@ def train_style(
         raise ValueError(f"discriminator_labels {config.discriminator_labels!r}: choose one of {list(DISCRIMINATOR_LABELS)}")
     real_pairs = set(zip(style_labels.tolist(), content_labels.tolist(), strict=True))
     d_labels = DiscriminatorLabels(
-        style_labels, content_labels, len(content_classes), config.discriminator_labels == "style-content", real_pairs
+        style_labels, content_labels, len(style_classes), len(content_classes), config.discriminator_labels, real_pairs
     )
     if config.discriminator_weight > 0:
-        discriminator = StyleDiscriminator(d_labels.classes(len(style_classes)))
+        discriminator = StyleDiscriminator(d_labels.classes())
         d_optimizer = torch.optim.Adam(discriminator.parameters(), lr=config.discriminator_learning_rate, betas=(0.5, 0.999))
     scheduler = torch.optim.lr_scheduler.ExponentialLR(optimizer, gamma=config.lr_decay)
     generator = torch.Generator().manual_seed(config.seed)
@@ -269,32 +269,36 @@ def train_style(
     return run
 
 
-DISCRIMINATOR_LABELS = ("style", "style-content")
+# "style": one output per style label, an output judged under its style source's style; "style-content":
+# one per (style, content) pair, an output under (its style source's style, its content's content);
+# "style+content": one per style and one per content, an output judged under both (the terms averaged).
+DISCRIMINATOR_LABELS = ("style", "style-content", "style+content")
 
 
 @dataclass
 class DiscriminatorLabels:
-    """The discriminator's output index of real windows (their own labels) and of transfer outputs (the
-    style source's style; with ``joint``, paired with the content's content: "this action in that
-    style"). A style and content pair no training window has is UNLABELLED (no real motion to compare)."""
+    """The discriminator's output indices (DISCRIMINATOR_LABELS) of real windows (their own labels) and of
+    transfer outputs (the style source's style, the content's content). With "style-content" a pair
+    that no training window has is UNLABELLED (no real motion to compare)."""
 
     style: torch.Tensor  # (N,) style index of every training window
     content: torch.Tensor  # (N,) content index
+    styles: int  # the number of style labels
     contents: int  # the number of content labels
-    joint: bool
+    mode: str
     seen: set  # the (style, content) pairs of the training windows
 
-    def classes(self, styles: int) -> int:
-        return styles * self.contents if self.joint else styles
+    def classes(self) -> int:
+        return {"style": self.styles, "style-content": self.styles * self.contents}.get(self.mode, self.styles + self.contents)
 
     def _index(self, style: torch.Tensor, content: torch.Tensor) -> torch.Tensor:
-        if not self.joint:
+        if self.mode == "style":
             return style
-        known = [
-            (s, c) in self.seen and s != UNLABELLED and c != UNLABELLED
-            for s, c in zip(style.tolist(), content.tolist(), strict=True)
-        ]
-        return torch.where(torch.tensor(known, dtype=torch.bool), style * self.contents + content, UNLABELLED)
+        if self.mode == "style+content":
+            return torch.stack([style, torch.where(content == UNLABELLED, UNLABELLED, self.styles + content)], -1)
+        pairs = zip(style.tolist(), content.tolist(), strict=True)
+        known = torch.tensor([(s, c) in self.seen and UNLABELLED not in (s, c) for s, c in pairs], dtype=torch.bool)
+        return torch.where(known, style * self.contents + content, UNLABELLED)
 
     def real(self, idx: torch.Tensor) -> torch.Tensor:
         return self._index(self.style[idx], self.content[idx])
