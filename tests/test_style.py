@@ -257,16 +257,38 @@ def test_output_low_pass_is_a_gaussian_filter_of_the_decoder_output():
         StyleTransferNet(StyleNetConfig(output_smoothing=-1))
 
 
+def test_the_content_code_keeps_its_means_without_instance_normalisation(windows):
+    """content_norm="instance": every content channel has mean 0 over the clip (before Tanh and pooling,
+    so nearly 0 after); "none" keeps the means, with the same weights (neither has parameters)."""
+    feats, _ = windows
+    normalizer = Normalizer.fit(feats)
+    torch.manual_seed(0)
+    normed = StyleModel(StyleTransferNet(StyleNetConfig(**{**TINY.__dict__, "content_pool": 1})), normalizer)
+    raw = StyleModel(StyleTransferNet(StyleNetConfig(**{**TINY.__dict__, "content_pool": 1, "content_norm": "none"})), normalizer)
+    raw.net.load_state_dict(normed.net.state_dict())
+    x = normed.normalize(torch.as_tensor(feats[:4]))
+    with torch.no_grad():
+        a = normed.encode(x)[0][..., : TINY.content_channels]
+        b = raw.encode(x)[0][..., : TINY.content_channels]
+        encoder = raw.net.content_encoder
+        expected = torch.tanh(encoder[2](encoder[1](encoder[0](x.transpose(1, 2))))).transpose(1, 2)
+    assert a.mean(1).abs().max() < 0.1 and b.mean(1).abs().max() > 0.1
+    torch.testing.assert_close(b, expected)
+    with pytest.raises(ValueError, match="content_norm 'batch'"):
+        StyleTransferNet(StyleNetConfig(content_norm="batch"))
+
+
 def test_a_version_4_file_loads_without_style_modulation(windows, tmp_path):
     """Version 4 had no style modulation: its files load with style_modulation=False, same outputs."""
     model = tiny_model(windows[0])
     model.save(tmp_path / "m.pt")
     blob = torch.load(tmp_path / "m.pt", weights_only=False)
     blob["model_version"] = 4
-    del blob["config"]["style_modulation"]
+    del blob["config"]["style_modulation"], blob["config"]["content_norm"]
     torch.save(blob, tmp_path / "v4.pt")
     old = StyleModel.load(tmp_path / "v4.pt")
     assert old.net.config.style_modulation is False and not hasattr(old.net, "modulation")
+    assert old.net.config.content_norm == "instance"
     x = model.normalize(torch.as_tensor(windows[0][:2]))
     torch.testing.assert_close(old.net.decode(*old.encode(x)), model.net.decode(*model.encode(x)))
 

@@ -40,6 +40,7 @@ def cmd_train_style(args) -> int:
         "content_pool": args.content_pool,
         "output_smoothing": args.output_smoothing,
         "style_modulation": args.style_modulation,
+        "content_norm": args.content_norm,
     }
     net_config = StyleNetConfig(**{k: v for k, v in given.items() if v is not None})
     run = train_style(config, resume=args.resume, net_config=net_config)
@@ -234,6 +235,11 @@ def add_parsers(sub, train, evaluate) -> None:
         action=argparse.BooleanOptionalAction,
         default=None,
         help="the clip's mean style code also scales and shifts the decoder's layers (default: no, the paper's)",
+    )
+    p.add_argument(
+        "--content-norm",
+        choices=["instance", "none"],
+        help="the content code's normalisation over time: instance (default) or none (its means and spreads kept)",
     )
     p.add_argument(
         "--content-adversary",

@@ -66,13 +66,14 @@ from hsn_sim.motion import Motion, contacts_of_soles, rotation_z, sole_points
 from hsn_sim.paths import policies_dir
 from hsn_sim.retarget import fit_skeleton
 
-MODEL_VERSION = 5  # 5: the pooled style code may also modulate the decoder's layers (style_modulation)
+MODEL_VERSION = 5  # 5: the pooled style code may also modulate the decoder's layers (style_modulation), and
+# the content code's instance normalisation may be left out (content_norm)
 # 4: the style code pooled over time, the content code pooled over blocks of frames
 # 3: the content code's route channels are configurable (default: the ground path). Older files load
 # as the version-5 network with what they were: version 4 without modulation, version 3 also with
 # per-frame style and unpooled content.
 READS_VERSIONS = (3, 4, 5)
-VERSION_4_CONFIG = {"style_modulation": False}
+VERSION_4_CONFIG = {"style_modulation": False, "content_norm": "instance"}
 VERSION_3_CONFIG = {**VERSION_4_CONFIG, "style_pool": "frame", "content_pool": 1, "output_smoothing": 0.0}
 OLDER_CONFIGS = {3: VERSION_3_CONFIG, 4: VERSION_4_CONFIG}
 WINDOW = 120
@@ -92,9 +93,13 @@ class StyleNetConfig:
     content_pool: int = 4  # the content code averaged over blocks of this many frames and interpolated back (1: per frame)
     output_smoothing: float = 1.0  # standard deviation (frames) of a fixed Gaussian low-pass on the decoder's output (0: none)
     style_modulation: bool = False  # the clip's mean style code also scales and shifts the decoder's layers (StyleModulation)
+    content_norm: str = "instance"  # the content code's normalisation over time: "instance" or "none" (see CONTENT_NORMS)
 
 
 STYLE_POOLS = ("frame", "mean")
+# "instance": each content channel's mean and spread over the clip removed (versions 1-4's); "none": kept,
+# for a content code that must tell a raised hand from a lowered one (style then kept out of it by other means)
+CONTENT_NORMS = ("instance", "none")
 
 
 # The route (features.route: root position 0-2, root velocity 3-5, foot positions 6-17, foot
@@ -146,7 +151,7 @@ class StyleTransferNet(nn.Module):
             nn.Conv1d(N_FEATURES, c.hidden, 1),
             nn.LeakyReLU(0.2),
             nn.Conv1d(c.hidden, c.content_channels, 3, padding=1),
-            nn.InstanceNorm1d(c.content_channels),
+            nn.InstanceNorm1d(c.content_channels) if c.content_norm == "instance" else nn.Identity(),
             nn.Tanh(),
         )
         layers, width = [], N_FEATURES
@@ -159,6 +164,8 @@ class StyleTransferNet(nn.Module):
             raise ValueError(f"content_route {c.content_route!r}: choose one of {sorted(ROUTE_CHANNELS)}")
         if c.style_pool not in STYLE_POOLS:
             raise ValueError(f"style_pool {c.style_pool!r}: choose one of {list(STYLE_POOLS)}")
+        if c.content_norm not in CONTENT_NORMS:
+            raise ValueError(f"content_norm {c.content_norm!r}: choose one of {list(CONTENT_NORMS)}")
         if c.content_pool < 1:
             raise ValueError(f"content_pool {c.content_pool}: give a block length of 1 frame (no pooling) or more")
         if c.output_smoothing < 0:
