@@ -25,8 +25,15 @@ Architecture (paper and its supplementary material; the rest is ours, as stated)
   per frame (``"frame"``, the paper's and version 3's) the style source's features followed its
   own movement (Fig. 4b) and so brought some of its action into the output. L_cst, the Gram term
   and Fig. 4b still read the per-frame features;
+  Since version 5 the instance normalisation may be left out (``content_norm="none"``, the shipped
+  model's): it also removed what tells a raised hand from a lowered one and which hand waves (the
+  content classifier kept 0 % of raised hands and 28-31 % of one-handed waves through version 4's
+  transfers); the style is then kept out of the content code by a trained adversary
+  (:mod:`hsn_sim.generator.style_critics`);
 - fusion per time step: B(h_c, h_s) = h_c W h_s^T, W in R^(C_ctn x C_out x C_sty) with C_out = 64
-  (:class:`BilinearFusion`, no bias);
+  (:class:`BilinearFusion`, no bias); since version 5 the clip's mean style code may also scale and
+  shift the decoder's input and hidden layer (``style_modulation``, :class:`StyleModulation`, ours:
+  AdaIN-like, without the normalisation);
 - decoder phi_d: Conv1d k=3 (64 -> 256), LeakyReLU, Conv1d k=3 (256 -> 65) back to the features,
   then (ours, version 4) a fixed Gaussian low-pass in time of ``output_smoothing`` frames (default
   1, 33 ms: it leaves the judges' readings of real windows unchanged) so that the decoder's
