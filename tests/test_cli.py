@@ -89,3 +89,34 @@ def test_eval_tracker_takes_a_folder_of_motion_files(tmp_path, capsys):
         "walk0.bvh",
         "walk1.bvh",
     ]
+
+
+def test_train_style_options_reach_the_training_and_network_configs(monkeypatch):
+    """The version-5 options of `hsn-sim train style` end up in StyleTrainConfig and StyleNetConfig;
+    left out, the network is version 4's (instance-normalised content, no modulation) and no critic trains."""
+    from pathlib import Path
+
+    from hsn_sim.cli import build_parser
+    from hsn_sim.commands import generator as commands
+    from hsn_sim.generator import train_style as module
+
+    seen = {}
+
+    def fake_train(config, resume=None, net_config=None):
+        seen["config"], seen["net"] = config, net_config
+        return Path("run")
+
+    monkeypatch.setattr(module, "train_style", fake_train)
+    args = build_parser().parse_args(
+        "train style --init-model v4.pt --content-norm none --style-modulation --content-adversary 0.3"
+        " --style-adversary 0.2 --discriminator-weight 0.1 --discriminator-labels style+content".split()
+    )
+    assert commands.cmd_train_style(args) == 0
+    config, net = seen["config"], seen["net"]
+    assert (config.init_model, config.content_adversary, config.style_adversary) == ("v4.pt", 0.3, 0.2)
+    assert (config.discriminator_weight, config.discriminator_labels) == (0.1, "style+content")
+    assert (net.content_norm, net.style_modulation) == ("none", True)
+    assert commands.cmd_train_style(build_parser().parse_args(["train", "style"])) == 0
+    config, net = seen["config"], seen["net"]
+    assert (net.content_norm, net.style_modulation) == ("instance", False)
+    assert config.init_model is None and config.content_adversary == config.discriminator_weight == 0
