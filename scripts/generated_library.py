@@ -111,11 +111,12 @@ def main() -> None:
     interp = default_interp_model(args.interp)
     rng = np.random.default_rng(args.seed)
     frames = int(round(args.seconds * 30)) if args.seconds else None
+    kind = "controller" if args.controller else "walks"
     motions, planned = [], []
     for style, bank in banks(dataset, args.set, bool(args.per_style)).items():
         generator = HierarchicalGenerator(bank, interp)
         for k in range(args.per_style or args.sequences):
-            name = f"generated/{args.set}/{style}/{k}"
+            name = f"generated/{args.set}/{kind}/seed{args.seed}/{style}/{k}"  # unique across merged libraries
             if args.controller:
                 planned.append(dataclasses.replace(controller_sequence(generator, rng, frames, args.hold), name=name))
                 continue
@@ -136,6 +137,9 @@ def main() -> None:
     print(f"kept {len(clips)} of {len(generated)} sequences (join limit {limit:.2f} m/s, the 99th percentile)")
     if args.merge:
         base = MotionLibrary.load(args.merge)
+        same = sorted({c.name for c in base.clips} & {c.name for c in clips})
+        if same:
+            raise SystemExit(f"{args.merge} already holds {len(same)} of these names (e.g. {same[0]}): give another --seed")
         w_real = np.asarray(base.weights) * (1 - args.share) / np.sum(base.weights)
         frames_gen = np.array([len(c) for c in clips], dtype=float)
         w_gen = args.share * frames_gen / frames_gen.sum()
