@@ -47,10 +47,8 @@ def _library_path(spec: str, split: str, log_folder: Path, cache: Path) -> str:
     return str(out)
 
 
-def _task_overrides(path: str | None) -> dict | None:
+def _task_overrides(path: str) -> dict:
     """The settings of a ``--task`` file: YAML, a part of the task's tree (``TrackingConfig.to_dict``)."""
-    if path is None:
-        return None
     import yaml
 
     try:

@@ -60,6 +60,7 @@ class CodeAdversary(nn.Module):
 
     def __init__(self, channels: int, classes: int, temporal: bool, hidden: int = 64):
         super().__init__()
+        self.channels = channels  # the code's first channels it reads (the content code's route left out)
         self.temporal = temporal
         if temporal:
             self.body = nn.Sequential(

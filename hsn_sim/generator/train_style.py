@@ -208,9 +208,7 @@ def train_style(
                 foot_weight=config.foot_weight,
                 tensors=tensors,
             )
-            critic_terms(
-                terms, tensors, config, critics, discriminator, style_labels[idx], content_labels[idx], pair, d_labels, idx
-            )
+            critic_terms(terms, tensors, config, critics, discriminator, d_labels, idx, pair)
             optimizer.zero_grad()
             terms["total"].backward()
             optimizer.step()
@@ -277,7 +275,8 @@ DISCRIMINATOR_LABELS = ("style", "style-content", "style+content")
 
 @dataclass
 class DiscriminatorLabels:
-    """The discriminator's output indices (DISCRIMINATOR_LABELS) of real windows (their own labels) and of
+    """Every training window's style and content label (the code adversaries read them too) and the
+    discriminator's output indices (DISCRIMINATOR_LABELS) of real windows (their own labels) and of
     transfer outputs (the style source's style, the content's content). With "style-content" a pair
     that no training window has is UNLABELLED (no real motion to compare)."""
 
@@ -313,29 +312,21 @@ def critic_terms(
     config: StyleTrainConfig,
     critics: nn.ModuleDict,
     discriminator: StyleDiscriminator | None,
-    style_labels: torch.Tensor,
-    content_labels: torch.Tensor,
-    pair: torch.Tensor,
-    d_labels: DiscriminatorLabels,
+    labels: DiscriminatorLabels,
     idx: torch.Tensor,
+    pair: torch.Tensor,
 ) -> None:
     """Add the critics' terms to ``terms`` (and to its "total"): the adversaries' cross-entropies (their
     gradient reversal gives the encoders the negated gradient times their weight), their accuracies
     (logged only) and the discriminator's generator term on the transfer output."""
     if "content_code" in critics:
-        code = tensors["content"][..., : config_channels(critics["content_code"])]
-        terms["adv_c"], terms["adv_c_acc"] = critics["content_code"].loss(code, style_labels, config.content_adversary)
+        code = tensors["content"][..., : critics["content_code"].channels]
+        terms["adv_c"], terms["adv_c_acc"] = critics["content_code"].loss(code, labels.style[idx], config.content_adversary)
         terms["total"] = terms["total"] + terms["adv_c"]
     if "style_code" in critics:
         code = tensors["style"].mean(1)
-        terms["adv_s"], terms["adv_s_acc"] = critics["style_code"].loss(code, content_labels, config.style_adversary)
+        terms["adv_s"], terms["adv_s_acc"] = critics["style_code"].loss(code, labels.content[idx], config.style_adversary)
         terms["total"] = terms["total"] + terms["adv_s"]
     if discriminator is not None and "transfer" in tensors:
-        terms["gan"] = discriminator.generator_loss(tensors["transfer"], d_labels.fake(idx, pair))
+        terms["gan"] = discriminator.generator_loss(tensors["transfer"], labels.fake(idx, pair))
         terms["total"] = terms["total"] + config.discriminator_weight * terms["gan"]
-
-
-def config_channels(adversary: CodeAdversary) -> int:
-    """The number of code channels an adversary reads."""
-    first = adversary.body[0]
-    return first.in_channels if isinstance(first, nn.Conv1d) else first.in_features
