@@ -56,3 +56,26 @@ def test_episodes_end_on_drift_and_at_the_time_limit(generator):
     assert truncated != terminated  # the time limit truncates, unless it fell on that very step
     with pytest.raises(RuntimeError, match="reset"):
         ControllerLoopEnv(generator).step(np.zeros(35))
+
+
+def test_track_v1_in_the_loop_is_the_controller_in_that_task_with_its_perturbations(generator):
+    from hsn_sim.envs.tracking import TrackingConfig
+    from hsn_sim.envs.tracking.observations import observation_size as v1_observation_size
+
+    task = TrackingConfig()
+    env = gym.make("hsn_sim/ControlTrack-v1", generator=generator)
+    obs, _ = env.reset(seed=0, options={"scenario": 7})
+    assert obs.shape == (v1_observation_size(task.observation),) and env.observation_space.contains(obs)
+    controller = env.unwrapped.controller
+    inner = controller.env.config
+    assert inner.perturbation == task.perturbation and not inner.sampling.adaptive  # pushes practised; our starts
+    assert inner.termination.distance == np.inf  # the loop env ends episodes on the body error itself
+    reference = Controller.scenario(generator, None, 7, task=task)
+    for _ in range(20):
+        obs, reward, terminated, truncated, info = env.step(np.zeros(35, np.float32))
+        assert reward == reference.step(np.zeros(35))["reward"]
+        if terminated or truncated:
+            break
+    np.testing.assert_array_equal(controller.log.qpos[-1], reference.log.qpos[-1])
+    with pytest.raises(ValueError, match="policy brings its own"):
+        Controller(generator, object(), task=task)

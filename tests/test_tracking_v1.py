@@ -20,6 +20,7 @@ from hsn_sim.envs.tracking.references import held, packaged_library, standing_po
 from hsn_sim.envs.tracking.state import RefFrame, SimState
 
 FIXED = TrackingConfig(sampling=SamplingConfig(adaptive=False))  # each single env keeps its own statistics
+NO_LOOP_CHANGE = {"controller_envs": None, "controller_exclude_styles": None}  # resume arguments left out
 
 
 @pytest.fixture(scope="module")
@@ -321,7 +322,9 @@ def test_a_resume_goes_on_at_a_changed_learning_rate_and_logs_it(tmp_path):
     run = tmp_path / "Track-v1_1"
     run.mkdir()
     (run / "config.yml").write_text(yaml.safe_dump({"motions": "a.npz", "learning_rate": 2e-4, "timesteps": 100}))
-    args = argparse.Namespace(motions=None, eval_motions=None, learning_rate=1e-4, task=None, ray=None, ray_workers=None)
+    args = argparse.Namespace(
+        motions=None, eval_motions=None, learning_rate=1e-4, task=None, ray=None, ray_workers=None, **NO_LOOP_CHANGE
+    )
     _change_run_settings(run, args, tmp_path, tmp_path)
     config = saved_config(run, None)
     assert config.learning_rate == 1e-4 and config.motions == "a.npz"
@@ -342,7 +345,9 @@ def test_a_resume_goes_on_with_changed_task_settings_but_keeps_its_observation(t
     (run / "config.yml").write_text(yaml.safe_dump({"motions": "a.npz", "timesteps": 100, "task": TrackingConfig().to_dict()}))
     task = tmp_path / "task.yml"
     task.write_text("termination: {distance: 0.3}\nreward:\n  terms:\n  - {name: body_position, weight: 1.0, scale: 100.0}\n")
-    args = argparse.Namespace(motions=None, eval_motions=None, learning_rate=None, task=str(task), ray=None, ray_workers=None)
+    args = argparse.Namespace(
+        motions=None, eval_motions=None, learning_rate=None, task=str(task), ray=None, ray_workers=None, **NO_LOOP_CHANGE
+    )
     _change_run_settings(run, args, tmp_path, tmp_path)
     tracking = saved_config(run, None).tracking
     assert tracking.termination.distance == 0.3 and tracking.reward.names == ("body_position",)
@@ -351,6 +356,30 @@ def test_a_resume_goes_on_with_changed_task_settings_but_keeps_its_observation(t
     task.write_text("observation: {future_frames: 3}\n")
     with pytest.raises(ValueError, match="keeps its observation"):
         _change_run_settings(run, args, tmp_path, tmp_path)
+
+
+def test_a_resume_goes_on_with_environments_in_the_controllers_loop(tmp_path):
+    import argparse
+
+    import yaml
+
+    from hsn_sim.commands.tracker import _change_run_settings
+    from hsn_sim.rl.train import TrackerConfig, saved_config
+
+    run = tmp_path / "Track-v1_1"
+    run.mkdir()
+    (run / "config.yml").write_text(yaml.safe_dump({"motions": "a.npz", "timesteps": 100, "n_envs": 64}))
+    args = argparse.Namespace(
+        motions=None, eval_motions=None, learning_rate=None, task=None, ray=None, ray_workers=None,
+        controller_envs=2, controller_exclude_styles=(),
+    )  # fmt: skip
+    _change_run_settings(run, args, tmp_path, tmp_path / "cache")
+    config = saved_config(run, None)
+    assert config.controller_envs == 2 and config.controller_excluded_styles == []
+    assert config.controller_cache == str(tmp_path / "cache")
+    assert "'controller_envs': 2" in (run / "changes.log").read_text()
+    with pytest.raises(ValueError, match="at least one batched env of n_envs=64"):
+        TrackerConfig(motions="", controller_envs=64)
 
 
 def test_restoring_a_saved_state_replays_exactly_and_forgets_later_warnings(library):

@@ -189,3 +189,34 @@ def test_fine_tuning_in_the_controller_loop(tiny_run, imported, tmp_path):
     assert len(np.load(new_run / "evaluations.npz")["timesteps"]) == 1  # evaluated in the controller's loop
     with pytest.raises(ValueError, match="controller_envs must be between 0 and n_envs=2"):
         TrackerConfig(**{**tuned.__dict__, "controller_envs": 3})
+
+
+def test_a_track_v1_run_with_environments_in_the_controllers_loop(tiny_run, imported, tmp_path):
+    from stable_baselines3 import PPO
+
+    from hsn_sim.rl.train import ENV_ID, controller_generator, make_vec_env, start_sampler
+
+    root, _, _ = tiny_run
+    config = TrackerConfig(
+        motions=str(root / "lib.npz"),
+        env_id=ENV_ID,
+        n_envs=3,
+        controller_envs=1,
+        controller_cache=str(imported[0]),
+        controller_excluded_styles=[],
+        n_steps=64,
+        batch_size=64,
+        n_epochs=1,
+        net_arch=[32, 32],
+        timesteps=192,
+        checkpoint_every=192,
+        eval_every=192,
+        validation_clips=1,
+        log_folder=str(tmp_path / "runs"),
+    )
+    run = train_tracker(config, progress_bar=False)
+    assert PPO.load(run / "Track-v1.zip").num_timesteps == 192
+    with np.load(run / "checkpoints" / "rl_model_sampling_192_steps.npz") as f:
+        assert f["attempts"].sum() > 0  # the batched part's sampler, found beneath the loop's part
+    envs = make_vec_env(MotionLibrary.load(root / "lib.npz"), config, 0, 3, 1, controller_generator(config))
+    assert envs.num_envs == 3 and start_sampler(envs) is envs.venv.parts[0].batch.sampler

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from hsn_sim.commands.common import names_arg, offsets_arg
+from hsn_sim.controller.setup import excluded_styles_arg
 from hsn_sim.paths import CACHE_ENV, cache_dir
 
 
@@ -91,6 +92,11 @@ def _change_run_settings(run: Path, args, log_folder: Path, cache: Path) -> None
         changed["learning_rate"] = args.learning_rate
     if args.ray:
         changed.update(ray=args.ray, **({"ray_workers": args.ray_workers} if args.ray_workers else {}))
+    if args.controller_envs is not None:
+        changed["controller_envs"] = args.controller_envs
+        changed["controller_cache"] = saved.get("controller_cache") or str(cache)
+    if args.controller_exclude_styles is not None:
+        changed["controller_excluded_styles"] = list(args.controller_exclude_styles)
     (run / "config.yml").write_text(yaml.safe_dump({**saved, **changed}, sort_keys=False))
     logged = {**changed, **({"task": differences} if args.task else {})}
     with open(run / "changes.log", "a") as f:
@@ -124,8 +130,11 @@ def cmd_train_tracker(args) -> int:
         phase_obs=args.phase,
         far_frames=args.far_frames,
         **({"learning_rate": args.learning_rate} if args.learning_rate else {}),
-        controller_envs=args.controller_envs,
+        controller_envs=args.controller_envs or 0,
         controller_cache=str(cache),
+        **(
+            {} if args.controller_exclude_styles is None else {"controller_excluded_styles": list(args.controller_exclude_styles)}
+        ),
         init_from=args.init_from,
         **({"ray": args.ray, "ray_workers": args.ray_workers or 1} if args.ray else {}),
     )
@@ -148,7 +157,8 @@ def cmd_train_tracker(args) -> int:
         motions_path = _library_path(args.motions, "train", log_folder, cache) if args.motions else None
         eval_path = _library_path(args.eval_motions, "held_out", log_folder, cache) if args.eval_motions else None
         resume = str(run_from_policy(Path(resume), log_folder, motions_path, eval_path))
-    if resume and (args.motions or args.eval_motions or args.learning_rate or args.task or args.ray):
+    changes = (args.motions, args.eval_motions, args.learning_rate, args.task, args.ray)
+    if resume and (any(changes) or args.controller_envs is not None or args.controller_exclude_styles is not None):
         _change_run_settings(Path(resume), args, log_folder, cache)
     run = train_tracker(config, resume=resume, timesteps=args.timesteps)
     print(f"run folder: {run}")
@@ -331,9 +341,15 @@ def add_parsers(train, evaluate, export) -> None:
     p.add_argument(
         "--controller-envs",
         type=int,
-        default=0,
-        help="how many of the environments run the controller's loop (hsn_sim/ControlTrack-v0: random goal scenarios, "
-        "the reference planned live from the cache's walks); the evaluation then runs there",
+        help="how many of the --n-envs environments run the controller's loop (hsn_sim/ControlTrack-v1 or -v0: random "
+        "goal scenarios, the reference planned live from the cache's walks; Track-v0's evaluation then runs there); "
+        "with --resume the run goes on with that many",
+    )
+    p.add_argument(
+        "--controller-exclude-styles",
+        type=excluded_styles_arg,
+        help="with --controller-envs: comma-separated style label prefixes left out of the loop's memory bank, '' for "
+        "none (default: the controller's own, CONTROLLER_EXCLUDED_STYLES)",
     )
     p.add_argument("--init-from", help="exported policy folder to start from (fine-tuning; a new run with its own step count)")
     p.add_argument(

@@ -4,7 +4,7 @@ Its parts, one job each: the goal queue (:mod:`.goals`), the planner (:mod:`.pla
 memory bank, and the stop into standing), the reference buffer (:mod:`.buffer`), the rewinder
 (:mod:`.rewinder`), the log (:mod:`.log`), the loop that wires them (:mod:`.loop`) and a run of it
 (:mod:`.run`). Its set-up (:mod:`.setup`: the generator, bank and policy that the CLI, training,
-scripts and tests share), its training environment ``hsn_sim/ControlTrack-v0`` (:mod:`.env`), random
+scripts and tests share), its training environments ``hsn_sim/ControlTrack-v1`` and ``-v0`` (:mod:`.env`), random
 pushes (:mod:`.pushes`), the recording of what it simulated (:mod:`.recording`) and ``hsn-sim demo``
 (:mod:`.demo`) live here too.
 """

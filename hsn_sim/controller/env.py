@@ -1,4 +1,4 @@
-"""``hsn_sim/ControlTrack-v0``: Track-v0 inside the controller's loop.
+"""``hsn_sim/ControlTrack-v0`` and ``-v1``: Track-v0 or Track-v1 inside the controller's loop.
 
 Each episode is a random scenario of :meth:`hsn_sim.controller.Controller.scenario` (3-5 goals,
 2-6 m apart, turns up to 90 degrees, from standing), and the reference the policy tracks is the controller's
@@ -8,9 +8,11 @@ controller makes them. Here a tracker can learn what tracking whole clips never 
 switch from one clip to the next, as the controller really produces it (DReCon, Bergamin et al.
 2019, trains its policy on the reference its motion matcher makes live, for the same reason).
 
-Observation, action and reward are Track-v0's (the same policy runs in both). ``terminated``: a
-fall, a physics error, or the mean body error beyond ``termination_distance`` (0.5 m: wider than
-Track-v0's 0.3 m, so that the policy practises recovering from the errors transitions cause).
+Observation, action and reward are Track-v0's, or with ``task`` (a
+:class:`~hsn_sim.envs.tracking.TrackingConfig`; ``-v1``) Track-v1's in that task with its perturbations
+(the same policy runs in both). ``terminated``: a fall, a physics error, or the mean body error beyond
+``termination_distance`` (0.5 m: wider than Track-v0's 0.3 m, so that the policy practises recovering
+from the errors transitions cause).
 ``truncated``: every goal reached, or the scenario's time limit. Scenario seeds are drawn from the
 environment's random generator at and above ``MIN_SCENARIO_SEED``, so that they never meet the
 evaluation's seeds 0-19.
@@ -23,6 +25,8 @@ import numpy as np
 
 from hsn_sim.controller.loop import Controller
 from hsn_sim.envs.track import CONTROL_HZ, check_far_frames, observation_size
+from hsn_sim.envs.tracking.config import DEFAULT_CONFIG, TrackingConfig
+from hsn_sim.envs.tracking.vec_env import spaces
 from hsn_sim.generator.hierarchical import HierarchicalGenerator
 
 MIN_SCENARIO_SEED = 1000
@@ -37,18 +41,24 @@ class ControllerLoopEnv(gym.Env):
         future_frames: int = 2,
         termination_distance: float = 0.5,
         far_frames: tuple[int, ...] = (),
+        task: TrackingConfig | None = None,
     ):
         super().__init__()
         if not isinstance(generator, HierarchicalGenerator):
             raise TypeError(f"generator must be a HierarchicalGenerator, got {type(generator).__name__}")
-        self.generator = generator
-        self.future_frames = future_frames
-        self.far_frames = check_far_frames(far_frames, future_frames)
+        self.generator, self.task = generator, task
         self.termination_distance = termination_distance
-        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(35,), dtype=np.float32)
-        self.observation_space = gym.spaces.Box(
-            -np.inf, np.inf, shape=(observation_size(future_frames, far_frames=self.far_frames),), dtype=np.float32
-        )
+        if task is not None:
+            if task.observation.phase:
+                raise ValueError("a task with the phase observation tracks one clip; the controller's loop has none")
+            self.future_frames, self.far_frames = task.observation.future_frames, task.observation.far_frames
+            self.observation_space, self.action_space = spaces(task)
+        else:
+            self.future_frames, self.far_frames = future_frames, check_far_frames(far_frames, future_frames)
+            self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(35,), dtype=np.float32)
+            self.observation_space = gym.spaces.Box(
+                -np.inf, np.inf, shape=(observation_size(future_frames, far_frames=self.far_frames),), dtype=np.float32
+            )
         self.controller: Controller | None = None
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -56,7 +66,7 @@ class ControllerLoopEnv(gym.Env):
         options = options or {}
         scenario = int(options.get("scenario", self.np_random.integers(MIN_SCENARIO_SEED, 2**31)))
         self.controller = Controller.scenario(
-            self.generator, None, scenario, future_frames=self.future_frames, far_frames=self.far_frames
+            self.generator, None, scenario, future_frames=self.future_frames, far_frames=self.far_frames, task=self.task
         )
         self.steps_left = int(round(self.controller.duration * CONTROL_HZ))
         return self.controller.obs, {"scenario": scenario, "goals": len(self.controller.goals)}
@@ -74,3 +84,8 @@ class ControllerLoopEnv(gym.Env):
         info["goals_reached"] = sum(t is not None for t in c.reached)
         info["fell"] = bool(result["fell"])
         return c.obs, float(result["reward"]), terminated, truncated, info
+
+
+def control_track_v1(generator: HierarchicalGenerator, task: TrackingConfig = DEFAULT_CONFIG, **kwargs) -> ControllerLoopEnv:
+    """``hsn_sim/ControlTrack-v1``: the loop with Track-v1's task (its default settings unless given)."""
+    return ControllerLoopEnv(generator, task=task, **kwargs)

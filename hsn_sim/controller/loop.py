@@ -28,7 +28,7 @@ from hsn_sim.controller.log import ControllerLog, fixed_mmap_threshold
 from hsn_sim.controller.planner import Planner
 from hsn_sim.controller.rewinder import Rewinder
 from hsn_sim.controller.run import run
-from hsn_sim.controller.tracker import tracking_env
+from hsn_sim.controller.tracker import observed_frames, tracking_env
 from hsn_sim.envs.track import CONTROL_HZ
 from hsn_sim.generator.hierarchical import HierarchicalGenerator
 from hsn_sim.motion import Motion, facing_directions
@@ -36,9 +36,10 @@ from hsn_sim.sim.model import load_humanoid
 
 
 class Controller:
-    """``policy``: the tracker (``act(obs)``, ``future_frames`` and ``far_frames``), or None when the caller
-    passes each step's action to :meth:`step` (training in the controller's loop). ``start``: a Motion whose
-    last two frames the reference starts from (default: standing at the origin, facing the first goal)."""
+    """``policy``: the tracker (``act(obs)``, ``future_frames``, ``far_frames``), or None when the caller passes
+    each step's action to :meth:`step` (training in the loop: Track-v1 in ``task``, or Track-v0; see
+    :func:`~hsn_sim.controller.tracker.observed_frames`). ``start``: a Motion whose last two frames the
+    reference starts from (default: standing at the origin, facing the first goal)."""
 
     def __init__(
         self,
@@ -53,14 +54,14 @@ class Controller:
         future_frames: int | None = None,
         far_frames: tuple[int, ...] = (),
         goal_feed: Callable[[np.ndarray, float], np.ndarray] | None = None,
+        task=None,
     ):
         fixed_mmap_threshold()
         if duration is not None and not (np.isfinite(duration) and duration > 0):
             raise ValueError(f"duration {duration} s: give a positive number of seconds")
         self.policy, self.seed, self.duration = policy, seed, duration
         self.config = cfg = config or ControllerConfig()
-        self.future_frames = policy.future_frames if policy is not None else (future_frames or 2)
-        far_frames = tuple(policy.far_frames) if policy is not None else tuple(far_frames)
+        self.future_frames, far_frames = observed_frames(policy, task, future_frames, far_frames)
         self.horizon = max((self.future_frames, *far_frames))  # the farthest reference frame the policy observes
         self.rewinding = policy is not None and cfg.rewind_seconds > 0
         self.rewinder = Rewinder(cfg.rewind_seconds, cfg.rewind_growth, cfg.rewind_tries, cfg.history_seconds)
@@ -72,7 +73,7 @@ class Controller:
         self.buffer = ReferenceBuffer(positions, self.humanoid, cfg.refine_ik)
         self.log = ControllerLog()
         self.ended = "time_out"  # why the last run ended (see the summary)
-        self.env = tracking_env(policy, self.buffer.clip, self.future_frames, far_frames)
+        self.env = tracking_env(policy, self.buffer.clip, self.future_frames, far_frames, task)
         self.buffer.attach(self.env)
         self.frame = 0
         _ = generator.bank.entry_features, generator.bank.root_tracks  # built once, before planning is timed

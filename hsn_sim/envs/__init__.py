@@ -1,5 +1,6 @@
 """Gymnasium environments: ``hsn_sim/Track-v1`` (:mod:`hsn_sim.envs.tracking`), its predecessor
-``hsn_sim/Track-v0`` (:mod:`hsn_sim.envs.track`) and ``hsn_sim/ControlTrack-v0`` (:mod:`hsn_sim.controller.env`)."""
+``hsn_sim/Track-v0`` (:mod:`hsn_sim.envs.track`) and each inside the controller's loop, ``hsn_sim/ControlTrack-v1``
+and ``-v0`` (:mod:`hsn_sim.controller.env`)."""
 
 import gymnasium
 
@@ -17,3 +18,6 @@ if "hsn_sim/Track-v0" not in gymnasium.registry:
 
 if "hsn_sim/ControlTrack-v0" not in gymnasium.registry:  # episodes end with the scenario's own time limit
     gymnasium.register(id="hsn_sim/ControlTrack-v0", entry_point="hsn_sim.controller.env:ControllerLoopEnv")
+
+if "hsn_sim/ControlTrack-v1" not in gymnasium.registry:
+    gymnasium.register(id="hsn_sim/ControlTrack-v1", entry_point="hsn_sim.controller.env:control_track_v1")

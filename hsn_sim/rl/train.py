@@ -22,8 +22,10 @@ learning-rate schedule (progress = steps / total steps) and its normalisation st
 (fine-tuning); a policy trained without ``far_frames`` may start a run that observes them: the
 new inputs get zero weights, so it acts exactly as before until training finds a use for them,
 and statistics from its own rollout (:func:`widened`). ``--controller-envs N`` makes N of the
-environments ``hsn_sim/ControlTrack-v0`` (the controller's own loop, :mod:`hsn_sim.controller.env`,
-with the memory bank of the dataset cache); the evaluation then runs there too.
+environments run inside the controller's own loop (:mod:`hsn_sim.controller.env`, with the memory bank
+of the dataset cache): ``hsn_sim/ControlTrack-v1`` beside the batched Track-v1 ones (one
+:class:`~hsn_sim.rl.vec_concat.ConcatVecEnv`; validation stays on the library's clips), or
+``hsn_sim/ControlTrack-v0``, where the evaluation then runs too.
 ``ray`` (``--ray ADDRESS|local --ray-workers W``) collects the rollouts on a Ray cluster instead:
 W actors of ``n_envs`` environments each, one VecEnv of W x ``n_envs`` to the same learner
 (:mod:`hsn_sim.rl.ray_env`). Training uses one torch thread (two stalled PPO's updates on a 2-core machine). Track-v0 runs a
@@ -53,10 +55,11 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor, VecNormali
 from hsn_sim.envs.library import MotionLibrary
 from hsn_sim.envs.track import check_far_frames
 from hsn_sim.envs.tracking import BatchedTrackingEnv, TrackingConfig
+from hsn_sim.rl.vec_concat import ConcatVecEnv
 
 ENV_ID = "hsn_sim/Track-v1"
 V0_ENV_ID = "hsn_sim/Track-v0"
-CONTROLLER_ENV_ID = "hsn_sim/ControlTrack-v0"
+CONTROLLER_ENV_ID = "hsn_sim/ControlTrack-v0"  # Track-v1 runs its loop envs unwrapped (VecMonitor over all)
 RUNS_ENV = "HSN_SIM_RUNS"
 
 
@@ -93,8 +96,9 @@ class TrackerConfig:
     far_frames: list[int] = field(default_factory=list)  # farther reference frames observed (Track-v0's far_frames)
     termination_distance: float = 0.3
     phase_obs: bool = False  # DeepMimic's one-clip mode: the clip's phase in the observation
-    controller_envs: int = 0  # how many of the n_envs run the controller's loop (ControlTrack-v0)
+    controller_envs: int = 0  # how many of the n_envs run the controller's loop (ControlTrack-v1 or -v0)
     controller_cache: str | None = None  # dataset cache whose training-split walks make their memory bank
+    controller_excluded_styles: list[str] | None = None  # style prefixes left out of that bank (None: the controller's)
     controller_termination: float = 0.5  # m of mean body error that ends a ControlTrack-v0 episode
     init_from: str | None = None  # exported policy folder a new run starts from
     checkpoint_every: int = 1_000_000
@@ -115,14 +119,16 @@ class TrackerConfig:
                 f"batch_size {self.batch_size} is larger than a rollout (n_steps {self.n_steps} x {self.envs_total} envs)"
             )
         if self.env_id == ENV_ID:
-            if self.controller_envs:
-                raise ValueError("controller_envs runs hsn_sim/ControlTrack-v0, whose tracker is Track-v0's")
+            if self.controller_envs >= self.n_envs:
+                raise ValueError(
+                    f"controller_envs {self.controller_envs}: Track-v1 keeps at least one batched env of n_envs={self.n_envs}"
+                )
             self.task = TrackingConfig.from_dict(self.task).to_dict() if self.task else TrackingConfig().to_dict()
         if self.ray:
             from hsn_sim.rl.ray_env import require_ray
 
-            if self.env_id != ENV_ID:
-                raise ValueError(f"ray runs {ENV_ID}'s batched environments, not {self.env_id}")
+            if self.env_id != ENV_ID or self.controller_envs:
+                raise ValueError(f"ray runs {ENV_ID}'s batched environments, not {self.env_id} or the controller's loop")
             if self.ray_workers < 1:
                 raise ValueError(f"ray_workers must be >= 1, got {self.ray_workers}")
             require_ray()
@@ -185,10 +191,23 @@ def make_controller_env(generator, config: TrackerConfig, seed: int):
 
 def controller_generator(config: TrackerConfig):
     """The controller's generator, on the run's dataset cache, shared by the loop environments."""
+    from hsn_sim.controller.setup import CONTROLLER_EXCLUDED_STYLES
     from hsn_sim.controller.setup import controller_generator as generator_on
     from hsn_sim.paths import cache_dir
 
-    return generator_on(Path(config.controller_cache) if config.controller_cache else cache_dir())
+    excluded = CONTROLLER_EXCLUDED_STYLES if config.controller_excluded_styles is None else config.controller_excluded_styles
+    cache = Path(config.controller_cache) if config.controller_cache else cache_dir()
+    return generator_on(cache, excluded_styles=tuple(excluded))
+
+
+def make_loop_envs(generator, config: TrackerConfig, seed: int, n: int) -> DummyVecEnv:
+    """n Track-v1 environments in the controller's loop, in the run's task (its perturbations included)."""
+    from hsn_sim.controller.env import control_track_v1
+
+    task = config.tracking
+    loop = DummyVecEnv([lambda: control_track_v1(generator, task, termination_distance=config.controller_termination)] * n)
+    loop.seed(seed)
+    return loop
 
 
 def make_vec_env(library: MotionLibrary, config: TrackerConfig, seed: int, n: int, controller_envs: int = 0, generator=None):
@@ -198,8 +217,10 @@ def make_vec_env(library: MotionLibrary, config: TrackerConfig, seed: int, n: in
 
         return VecMonitor(ray_vec_env(library, config, seed), info_keywords=("fell",))
     if config.env_id == ENV_ID:
-        env = BatchedTrackingEnv(library, n, config.tracking, threads=config.threads)
+        env = BatchedTrackingEnv(library, n - controller_envs, config.tracking, threads=config.threads)
         env.seed(seed)
+        if controller_envs:
+            env = ConcatVecEnv([env, make_loop_envs(generator, config, seed + n - controller_envs, controller_envs)])
         return VecMonitor(env, info_keywords=("fell",))
     thunks = [
         make_controller_env(generator, config, seed + k) if k >= n - controller_envs else make_env(library, config, seed + k)
@@ -482,6 +503,8 @@ def start_sampler(envs):
     VecNormalize / VecMonitor wrappers, or a Ray run's driver's (:class:`~hsn_sim.rl.ray_env.RayVecEnv`)."""
     while hasattr(envs, "venv"):
         envs = envs.venv
+    if isinstance(envs, ConcatVecEnv):  # the batched part first, the controller's loop after it
+        envs = envs.parts[0]
     return envs.batch.sampler if isinstance(envs, BatchedTrackingEnv) else envs.sampler
 
 
