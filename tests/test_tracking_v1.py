@@ -368,7 +368,8 @@ def test_a_resume_goes_on_with_environments_in_the_controllers_loop(tmp_path):
 
     run = tmp_path / "Track-v1_1"
     run.mkdir()
-    (run / "config.yml").write_text(yaml.safe_dump({"motions": "a.npz", "timesteps": 100, "n_envs": 64}))
+    saved = {"motions": "a.npz", "timesteps": 100, "n_envs": 64, "controller_cache": "hsn_sim"}  # as exported
+    (run / "config.yml").write_text(yaml.safe_dump(saved))
     args = argparse.Namespace(
         motions=None, eval_motions=None, learning_rate=None, task=None, ray=None, ray_workers=None,
         controller_envs=2, controller_exclude_styles=(),

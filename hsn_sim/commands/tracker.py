@@ -94,7 +94,7 @@ def _change_run_settings(run: Path, args, log_folder: Path, cache: Path) -> None
         changed.update(ray=args.ray, **({"ray_workers": args.ray_workers} if args.ray_workers else {}))
     if args.controller_envs is not None:
         changed["controller_envs"] = args.controller_envs
-        changed["controller_cache"] = saved.get("controller_cache") or str(cache)
+        changed["controller_cache"] = str(cache)  # this machine's (an exported milestone keeps only its name)
     if args.controller_exclude_styles is not None:
         changed["controller_excluded_styles"] = list(args.controller_exclude_styles)
     (run / "config.yml").write_text(yaml.safe_dump({**saved, **changed}, sort_keys=False))
