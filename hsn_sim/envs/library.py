@@ -114,6 +114,19 @@ class MotionLibrary:
         picks = np.sort(np.random.default_rng(seed).choice(len(self.clips), n, replace=False))
         return MotionLibrary([self.clips[i] for i in picks], self.weights[picks])
 
+    def reweighted(self, scales: dict[str, float]) -> MotionLibrary:
+        """The same clips, each weight multiplied by the factor of every pattern its name contains (to
+        sample a content more often, e.g. ``{"_run_": 4.0}``); a pattern that names no clip is refused."""
+        weights = self.weights.copy()
+        for pattern, factor in scales.items():
+            if not (np.isfinite(factor) and factor >= 0):
+                raise ValueError(f"weight factor for {pattern!r} must be a non-negative number, got {factor}")
+            hits = np.array([pattern in c.name for c in self.clips])
+            if not hits.any():
+                raise ValueError(f"no clip name contains {pattern!r}")
+            weights[hits] *= factor
+        return MotionLibrary(self.clips, weights)
+
     @property
     def frames(self) -> int:
         return sum(len(c) for c in self.clips)

@@ -1,0 +1,42 @@
+"""Reweighting a tracker library: factors per name pattern, the script that applies them."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hsn_sim.envs.library import MotionLibrary
+
+
+@pytest.fixture(scope="module")
+def library() -> MotionLibrary:
+    return MotionLibrary.packaged()  # 5 walks and 5 runs, weight 1 each
+
+
+def test_factors_multiply_the_weights_of_the_clips_they_name(library):
+    runs = np.array(["run" in c.name for c in library.clips])
+    assert runs.sum() == 5 and library.weights.tolist() == [1.0] * 10
+    out = library.reweighted({"run": 4.0, library.clips[0].name: 0.5})
+    expected = np.where(runs, 4.0, 1.0)
+    expected[0] *= 0.5
+    np.testing.assert_array_equal(out.weights, expected)
+    assert out.clips is library.clips and library.weights.tolist() == [1.0] * 10  # the original stays
+    with pytest.raises(ValueError, match="no clip name contains 'dance'"):
+        library.reweighted({"dance": 2.0})
+    with pytest.raises(ValueError, match="non-negative number"):
+        library.reweighted({"run": -1.0})
+
+
+def test_the_script_writes_the_reweighted_library(library, tmp_path, capsys):
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("reweight", Path(__file__).parents[1] / "scripts/reweight_library.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    library.save(tmp_path / "lib.npz")
+    assert script.main([str(tmp_path / "lib.npz"), "-o", str(tmp_path / "out.npz"), "--scale", "run=3"]) == 0
+    assert "5 clips, sampling share 0.500 -> 0.750" in capsys.readouterr().out
+    np.testing.assert_array_equal(
+        MotionLibrary.load(tmp_path / "out.npz").weights, [3.0 if "run" in c.name else 1.0 for c in library.clips]
+    )
