@@ -56,7 +56,7 @@ def test_every_loss_term_is_a_finite_scalar(windows):
     pair = style_pairs(clips[:8], torch.Generator().manual_seed(0))
     assert np.all(clips[:8][pair.numpy()] != clips[:8])  # style sources come from other clips
     terms = model.losses(x, pair, foot_weight=0.3)
-    assert set(terms) == {"rec", "cst", "rte", "trn", "foot", "total"}
+    assert set(terms) == {"rec", "cst", "rte", "trn", "foot", "ms", "total"}
     for name, value in terms.items():
         assert value.shape == (), name
         assert torch.isfinite(value), name
@@ -65,6 +65,51 @@ def test_every_loss_term_is_a_finite_scalar(windows):
     torch.testing.assert_close(terms["total"], total)
     assert model.losses(x, pair, transfer_loss=False)["trn"] == 0
     assert model.losses(x, pair)["foot"] == 0  # the paper's objective by default
+    assert terms["ms"] == 0  # no mode-seeking term by default
+
+
+def test_mode_seeking_is_code_distance_over_output_distance():
+    """L_ms = 1 / (mean|out_a - out_b| / mean|code_a - code_b| + eps), by hand: outputs 0.5 apart everywhere,
+    codes 0.25 apart, L_ms = 1 / (2 + 1e-5); the gradient reaches the outputs, not the codes."""
+    from hsn_sim.generator.style import mode_seeking
+
+    out_a = torch.zeros(2, 3, 4, requires_grad=True)
+    out_b = torch.full((2, 3, 4), 0.5)
+    code_a = torch.zeros(2, 5, requires_grad=True)
+    code_b = torch.tensor([[0.25] * 5, [-0.25] * 5])
+    value = mode_seeking(out_a, out_b, code_a, code_b)
+    torch.testing.assert_close(value, torch.tensor(1 / (2 + 1e-5)))
+    value.backward()
+    # dL/d out_a = -1/r^2 * d r / d out_a, r = d_out / d_code, d d_out / d out_a = -sign(b - a) / 24 = -1/24
+    r = 2.0
+    torch.testing.assert_close(out_a.grad, torch.full((2, 3, 4), (1 / (r + 1e-5) ** 2) * (1 / 0.25) / 24))
+    assert code_a.grad is None or torch.all(code_a.grad == 0)
+    # outputs twice as far apart halve the term; identical codes give no pull and no division by zero
+    torch.testing.assert_close(
+        mode_seeking(torch.zeros(2, 3, 4), torch.ones(2, 3, 4), code_a, code_b), torch.tensor(1 / (4 + 1e-5))
+    )
+    assert torch.isfinite(mode_seeking(out_a, out_b, code_b, code_b)) and mode_seeking(out_a, out_b, code_b, code_b) < 1e-6
+    with pytest.raises(ValueError, match="one per output item"):
+        mode_seeking(out_a, out_b[:1], code_a, code_b)
+
+
+def test_mode_seeking_term_compares_two_transfers_of_the_same_contents(windows):
+    from hsn_sim.generator.style import mode_seeking
+
+    feats, clips = windows
+    model = tiny_model(feats)
+    x = model.normalize(torch.as_tensor(feats[:8]))
+    pair = style_pairs(clips[:8], torch.Generator().manual_seed(0))
+    terms = model.losses(x, pair, generator=torch.Generator().manual_seed(1), mode_seeking_weight=0.7)
+    with torch.no_grad():
+        h_c, h_s = model.encode(x)
+        second = pair.roll(1)
+        expected = mode_seeking(
+            model.net.decode(h_c, h_s[pair]), model.net.decode(h_c, h_s[second]), h_s[pair].mean(1), h_s[second].mean(1)
+        )
+    torch.testing.assert_close(terms["ms"].detach(), expected)
+    plain = model.losses(x, pair, generator=torch.Generator().manual_seed(1))
+    torch.testing.assert_close(terms["total"], plain["total"] + 0.7 * terms["ms"])
 
 
 def test_tiny_model_overfits_eight_windows(windows):

@@ -24,6 +24,7 @@ def cmd_train_style(args) -> int:
         lr_decay=args.lr_decay,
         transfer_loss=not args.no_transfer_loss,
         foot_weight=args.foot_weight,
+        mode_seeking_weight=args.mode_seeking_weight,
         snapshot_every=args.snapshot_every,
         content_adversary=args.content_adversary,
         style_adversary=args.style_adversary,
@@ -226,6 +227,12 @@ def add_parsers(sub, train, evaluate) -> None:
     )
     p.add_argument(
         "--foot-weight", type=float, default=0.0, help="weight of the foot-contact term L_foot (0: the paper's losses)"
+    )
+    p.add_argument(
+        "--mode-seeking-weight",
+        type=float,
+        default=0.0,
+        help="weight of the mode-seeking term L_ms between transfers of one content in two styles (0: none)",
     )
     p.add_argument("--learning-rate", type=float, default=5e-4)
     p.add_argument("--lr-decay", type=float, default=0.97, help="learning rate factor per epoch")

@@ -51,7 +51,10 @@ included) plus MSE between the Gram matrices (over time, divided by its length) 
 generated clip's and of n's style features. L = L_rec + 0.01 L_cst + 0.5 L_rte + L_trn, and
 (ours, ``foot_weight``) + w L_foot: the mean squared horizontal speed of the foot joints of the
 reconstruction and of the transfer output at the frames where m's sole points are planted
-(:func:`hsn_sim.motion.contacts_of_soles`), the content giving the steps.
+(:func:`hsn_sim.motion.contacts_of_soles`), the content giving the steps; and (ours, ``mode_seeking_weight``,
+version 6's training) + w L_ms, the mode-seeking term of Mao et al. 2019 (:func:`mode_seeking`) between two
+transfers of the same contents in two styles: the label-conditioned discriminator of the critics
+had made every exemplar of a style label give nearly the same output.
 
 Diversity at generation time comes from the style source: ``transfer(content, style)`` keeps the
 content's actions and route and takes the style of another clip; ``seed`` picks the style window
@@ -320,10 +323,13 @@ class StyleModel(FeatureCodec):
         transfer_loss: bool = True,
         foot_weight: float = 0.0,
         tensors: dict | None = None,
+        mode_seeking_weight: float = 0.0,
     ) -> dict:
         """Every loss term for a batch x (B, T, 65, normalised); ``pair[b]`` is the style source of b for L_trn.
         ``foot_weight``: weight of L_foot, the foot sliding of the reconstruction and of the transfer
-        output where x's feet are planted (ours; 0: the paper's objective). A dict given as ``tensors``
+        output where x's feet are planted (ours; 0: the paper's objective). ``mode_seeking_weight``:
+        weight of L_ms (:func:`mode_seeking`, ours; 0: none) between the transfer output and a second
+        transfer of the same content in the style of ``pair`` rolled by one. A dict given as ``tensors``
         receives the codes "content" and "style" of x and, with L_trn, the transfer output "transfer"
         (for the training-only critics of :mod:`hsn_sim.generator.style_critics`)."""
         h_c, h_s = self.encode(x)
@@ -350,9 +356,21 @@ class StyleModel(FeatureCodec):
             terms["trn"] = torch.mean((c_hat - h_c) ** 2) + torch.mean((gram(s_hat) - gram(h_s_other)) ** 2)
             if contacts is not None:
                 terms["foot"] = terms["foot"] + self.foot_sliding(out, contacts)
+            terms["ms"] = torch.zeros(())
+            if mode_seeking_weight > 0:  # the same contents in a second set of styles: item b-1's style source
+                second = pair.roll(1)
+                out_2 = self.net.decode(h_c, h_s[second])
+                terms["ms"] = mode_seeking(out, out_2, h_s[pair].mean(1), h_s[second].mean(1))
         else:
-            terms["trn"] = torch.zeros(())
-        terms["total"] = terms["rec"] + 0.01 * terms["cst"] + 0.5 * terms["rte"] + terms["trn"] + foot_weight * terms["foot"]
+            terms["trn"] = terms["ms"] = torch.zeros(())
+        terms["total"] = (
+            terms["rec"]
+            + 0.01 * terms["cst"]
+            + 0.5 * terms["rte"]
+            + terms["trn"]
+            + foot_weight * terms["foot"]
+            + mode_seeking_weight * terms["ms"]
+        )
         return terms
 
     # --- motions ---
@@ -423,6 +441,25 @@ def default_style_model() -> StyleModel:
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no pretrained style model; train one with `hsn-sim train style` and pass --model")
     return StyleModel.load(path)
+
+
+def mode_seeking(
+    out_a: torch.Tensor, out_b: torch.Tensor, code_a: torch.Tensor, code_b: torch.Tensor, eps: float = 1e-5
+) -> torch.Tensor:
+    """The mode-seeking term of Mao et al. 2019 (MSGAN), L_ms = 1 / (d_out / d_code + eps): d_out the mean
+    absolute difference between two batches of outputs of the same contents (B, T, C), d_code that between
+    the style codes (B, C_sty) they were made with. Minimising it asks the outputs to differ as much as
+    their style codes do, so that a label-conditioned critic cannot collapse every exemplar of a style
+    label to one motion. The codes are the encoder's (in MSGAN they are drawn noise): their distance is
+    detached, so that the term cannot be lowered by drawing the style codes together."""
+    if out_a.shape != out_b.shape or code_a.shape != code_b.shape or out_a.shape[0] != code_a.shape[0]:
+        raise ValueError(
+            f"mode_seeking: outputs {tuple(out_a.shape)} and {tuple(out_b.shape)}, codes {tuple(code_a.shape)} and "
+            f"{tuple(code_b.shape)}; give two outputs of one shape and two codes of one shape, one per output item"
+        )
+    d_out = (out_a - out_b).abs().mean()
+    d_code = (code_a - code_b).abs().mean().detach().clamp(min=1e-8)  # identical codes: no pull, no division by zero
+    return 1.0 / (d_out / d_code + eps)
 
 
 def gram(h: torch.Tensor) -> torch.Tensor:

@@ -46,6 +46,7 @@ class StyleTrainConfig:
     weight_decay: float = 1e-5
     transfer_loss: bool = True
     foot_weight: float = 0.0  # weight of L_foot (StyleModel.losses); 0: the paper's objective
+    mode_seeking_weight: float = 0.0  # weight of L_ms (style.mode_seeking); 0: none
     snapshot_every: int = 0  # also keep model.pt as epoch_<N>.pt every this many epochs (0: never)
     content_adversary: float = 0.0  # gradient-reversal weight of a style adversary on the content code (0: none)
     style_adversary: float = 0.0  # gradient-reversal weight of a content adversary on the mean style code (0: none)
@@ -207,6 +208,7 @@ def train_style(
                 transfer_loss=config.transfer_loss,
                 foot_weight=config.foot_weight,
                 tensors=tensors,
+                mode_seeking_weight=config.mode_seeking_weight,
             )
             critic_terms(terms, tensors, config, critics, discriminator, d_labels, idx, pair)
             optimizer.zero_grad()
@@ -252,6 +254,7 @@ def train_style(
             "fraction": config.fraction,
             "transfer_loss": config.transfer_loss,
             "foot_weight": config.foot_weight,
+            "mode_seeking_weight": config.mode_seeking_weight,
             "content_adversary": config.content_adversary,
             "style_adversary": config.style_adversary,
             "discriminator_weight": config.discriminator_weight,
