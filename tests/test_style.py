@@ -91,6 +91,15 @@ def test_mode_seeking_is_code_distance_over_output_distance():
     assert torch.isfinite(mode_seeking(out_a, out_b, code_b, code_b)) and mode_seeking(out_a, out_b, code_b, code_b) < 1e-6
     with pytest.raises(ValueError, match="one per output item"):
         mode_seeking(out_a, out_b[:1], code_a, code_b)
+    # clipped at a bound below r = 2: the value of the bound, and no pull on the outputs any more
+    out_c = torch.zeros(2, 3, 4, requires_grad=True)
+    clipped = mode_seeking(out_c, out_b, code_a, code_b, bound=1.5)
+    torch.testing.assert_close(clipped, torch.tensor(1 / (1.5 + 1e-5)))
+    clipped.backward()
+    assert torch.all(out_c.grad == 0)
+    torch.testing.assert_close(mode_seeking(out_a, out_b, code_a, code_b, bound=3.0), value.detach())  # r = 2 < 3: as unbounded
+    with pytest.raises(ValueError, match="bound 0"):
+        mode_seeking(out_a, out_b, code_a, code_b, bound=0)
 
 
 def test_mode_seeking_term_compares_two_transfers_of_the_same_contents(windows):

@@ -25,6 +25,7 @@ def cmd_train_style(args) -> int:
         transfer_loss=not args.no_transfer_loss,
         foot_weight=args.foot_weight,
         mode_seeking_weight=args.mode_seeking_weight,
+        mode_seeking_bound=args.mode_seeking_bound,
         snapshot_every=args.snapshot_every,
         content_adversary=args.content_adversary,
         style_adversary=args.style_adversary,
@@ -233,6 +234,12 @@ def add_parsers(sub, train, evaluate) -> None:
         type=float,
         default=0.0,
         help="weight of the mode-seeking term L_ms between transfers of one content in two styles (0: none)",
+    )
+    p.add_argument(
+        "--mode-seeking-bound",
+        type=float,
+        default=None,
+        help="clip L_ms's ratio of output to style-code distance at this value, where its pull stops (default: not clipped)",
     )
     p.add_argument("--learning-rate", type=float, default=5e-4)
     p.add_argument("--lr-decay", type=float, default=0.97, help="learning rate factor per epoch")

@@ -324,12 +324,14 @@ class StyleModel(FeatureCodec):
         foot_weight: float = 0.0,
         tensors: dict | None = None,
         mode_seeking_weight: float = 0.0,
+        mode_seeking_bound: float | None = None,
     ) -> dict:
         """Every loss term for a batch x (B, T, 65, normalised); ``pair[b]`` is the style source of b for L_trn.
         ``foot_weight``: weight of L_foot, the foot sliding of the reconstruction and of the transfer
         output where x's feet are planted (ours; 0: the paper's objective). ``mode_seeking_weight``:
         weight of L_ms (:func:`mode_seeking`, ours; 0: none) between the transfer output and a second
-        transfer of the same content in the style of ``pair`` rolled by one. A dict given as ``tensors``
+        transfer of the same content in the style of ``pair`` rolled by one, its ratio clipped at
+        ``mode_seeking_bound`` (None: not clipped). A dict given as ``tensors``
         receives the codes "content" and "style" of x and, with L_trn, the transfer output "transfer"
         (for the training-only critics of :mod:`hsn_sim.generator.style_critics`)."""
         h_c, h_s = self.encode(x)
@@ -360,7 +362,7 @@ class StyleModel(FeatureCodec):
             if mode_seeking_weight > 0:  # the same contents in a second set of styles: item b-1's style source
                 second = pair.roll(1)
                 out_2 = self.net.decode(h_c, h_s[second])
-                terms["ms"] = mode_seeking(out, out_2, h_s[pair].mean(1), h_s[second].mean(1))
+                terms["ms"] = mode_seeking(out, out_2, h_s[pair].mean(1), h_s[second].mean(1), bound=mode_seeking_bound)
         else:
             terms["trn"] = terms["ms"] = torch.zeros(())
         terms["total"] = (
@@ -444,22 +446,34 @@ def default_style_model() -> StyleModel:
 
 
 def mode_seeking(
-    out_a: torch.Tensor, out_b: torch.Tensor, code_a: torch.Tensor, code_b: torch.Tensor, eps: float = 1e-5
+    out_a: torch.Tensor,
+    out_b: torch.Tensor,
+    code_a: torch.Tensor,
+    code_b: torch.Tensor,
+    eps: float = 1e-5,
+    bound: float | None = None,
 ) -> torch.Tensor:
-    """The mode-seeking term of Mao et al. 2019 (MSGAN), L_ms = 1 / (d_out / d_code + eps): d_out the mean
-    absolute difference between two batches of outputs of the same contents (B, T, C), d_code that between
-    the style codes (B, C_sty) they were made with. Minimising it asks the outputs to differ as much as
-    their style codes do, so that a label-conditioned critic cannot collapse every exemplar of a style
-    label to one motion. The codes are the encoder's (in MSGAN they are drawn noise): their distance is
-    detached, so that the term cannot be lowered by drawing the style codes together."""
+    """The mode-seeking term of Mao et al. 2019 (MSGAN), L_ms = 1 / (r + eps), r = d_out / d_code: d_out the
+    mean absolute difference between two batches of outputs of the same contents (B, T, C), d_code that
+    between the style codes (B, C_sty) they were made with. Minimising it asks the outputs to differ as
+    much as their style codes do, so that a label-conditioned critic cannot collapse every exemplar of a
+    style label to one motion. The codes are the encoder's (in MSGAN they are drawn noise): their distance
+    is detached, so that the term cannot be lowered by drawing the style codes together. ``bound``: r is
+    clipped there (as in Yang et al. 2019, DSGAN), so that the pull stops once the outputs differ that much
+    (unbounded, r kept growing and the outputs drifted from their style labels)."""
     if out_a.shape != out_b.shape or code_a.shape != code_b.shape or out_a.shape[0] != code_a.shape[0]:
         raise ValueError(
             f"mode_seeking: outputs {tuple(out_a.shape)} and {tuple(out_b.shape)}, codes {tuple(code_a.shape)} and "
             f"{tuple(code_b.shape)}; give two outputs of one shape and two codes of one shape, one per output item"
         )
+    if bound is not None and not bound > 0:
+        raise ValueError(f"mode_seeking: bound {bound}; give a ratio above 0, or None for no bound")
     d_out = (out_a - out_b).abs().mean()
     d_code = (code_a - code_b).abs().mean().detach().clamp(min=1e-8)  # identical codes: no pull, no division by zero
-    return 1.0 / (d_out / d_code + eps)
+    ratio = d_out / d_code
+    if bound is not None:
+        ratio = ratio.clamp(max=bound)
+    return 1.0 / (ratio + eps)
 
 
 def gram(h: torch.Tensor) -> torch.Tensor:

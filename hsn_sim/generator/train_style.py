@@ -47,6 +47,7 @@ class StyleTrainConfig:
     transfer_loss: bool = True
     foot_weight: float = 0.0  # weight of L_foot (StyleModel.losses); 0: the paper's objective
     mode_seeking_weight: float = 0.0  # weight of L_ms (style.mode_seeking); 0: none
+    mode_seeking_bound: float | None = None  # L_ms's ratio clipped here (None: not clipped)
     snapshot_every: int = 0  # also keep model.pt as epoch_<N>.pt every this many epochs (0: never)
     content_adversary: float = 0.0  # gradient-reversal weight of a style adversary on the content code (0: none)
     style_adversary: float = 0.0  # gradient-reversal weight of a content adversary on the mean style code (0: none)
@@ -209,6 +210,7 @@ def train_style(
                 foot_weight=config.foot_weight,
                 tensors=tensors,
                 mode_seeking_weight=config.mode_seeking_weight,
+                mode_seeking_bound=config.mode_seeking_bound,
             )
             critic_terms(terms, tensors, config, critics, discriminator, d_labels, idx, pair)
             optimizer.zero_grad()
@@ -255,10 +257,11 @@ def train_style(
             "transfer_loss": config.transfer_loss,
             "foot_weight": config.foot_weight,
             "mode_seeking_weight": config.mode_seeking_weight,
+            "mode_seeking_bound": config.mode_seeking_bound,
             "content_adversary": config.content_adversary,
             "style_adversary": config.style_adversary,
             "discriminator_weight": config.discriminator_weight,
-            "init_model": config.init_model,
+            "init_model": Path(config.init_model).name if config.init_model else None,  # no machine paths in a shipped file
             "seconds": seconds + time.time() - began,
             "seed": config.seed,
         }
