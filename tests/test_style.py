@@ -154,7 +154,7 @@ def test_a_model_of_another_version_is_refused(windows, tmp_path):
     blob = torch.load(tmp_path / "m.pt", weights_only=False)
     blob["model_version"] = MODEL_VERSION + 1
     torch.save(blob, tmp_path / "new.pt")
-    with pytest.raises(ValueError, match=rf"version {MODEL_VERSION + 1}.*needs version 3 or 4 or {MODEL_VERSION}"):
+    with pytest.raises(ValueError, match=rf"version {MODEL_VERSION + 1}.*needs version 3 or 4 or 5 or {MODEL_VERSION}"):
         StyleModel.load(tmp_path / "new.pt")
     (tmp_path / "junk.pt").write_bytes(b"not a model")
     with pytest.raises(ValueError, match="junk.pt: not a hsn_sim style model"):
@@ -487,3 +487,38 @@ def test_discriminator_judges_each_label_column_and_skips_unlabelled_items():
         torch.testing.assert_close(disc.generator_loss(x, labels[:, 0]), torch.mean((first - 1) ** 2))
         fake = (torch.mean(first**2) + torch.mean(second**2)) / 2
         torch.testing.assert_close(disc.loss(x, labels, x, labels), real + fake)
+
+
+def test_ground_matching_moves_the_whole_output_to_the_contents_foot_height(windows, dataset):
+    """A content lowered by 3 cm: the matched motion is the original lifted by -3 cm, every joint alike,
+    and a model with ground_output gives transfer outputs whose mean lowest sole point is the content's."""
+    from hsn_sim.generator.style import match_ground
+    from hsn_sim.motion import Motion, sole_points
+
+    w = next(w for w in dataset.windows("held_out", length=120, stride=120) if w.length == 120)
+    motion = dataset.window_motion(w)
+    lowered = Motion(motion.positions - np.array([0.0, 0.0, 0.03]), motion.fps)
+    matched = match_ground(motion, lowered)
+    np.testing.assert_allclose(matched.positions, motion.positions - np.array([0.0, 0.0, 0.03]), atol=1e-9)
+    assert matched.provenance["ground_lift_m"] == pytest.approx(-0.03)
+    feats, _ = windows
+    model = tiny_model(feats)
+    grounded = StyleModel(StyleTransferNet(StyleNetConfig(**{**TINY.__dict__, "ground_output": True})), model.normalizer)
+    grounded.net.load_state_dict(model.net.state_dict())
+    style = dataset.window_motion(next(v for v in dataset.windows("train", length=120, stride=120) if v.length == 120))
+    plain, out = model.transfer(lowered, style), grounded.transfer(lowered, style)
+    lowest = lambda m: sole_points(m.positions)[..., 2].min(-1).mean()  # noqa: E731
+    assert lowest(out) == pytest.approx(lowest(lowered), abs=1e-9)
+    lift = out.positions - plain.positions
+    np.testing.assert_allclose(lift[..., :2], 0, atol=1e-12)
+    np.testing.assert_allclose(lift[..., 2], lift[0, 0, 2], atol=1e-9)
+
+
+def test_a_version_5_file_loads_without_ground_matching(windows, tmp_path):
+    model = tiny_model(windows[0])
+    model.save(tmp_path / "m.pt")
+    blob = torch.load(tmp_path / "m.pt", weights_only=False)
+    blob["model_version"] = 5
+    del blob["config"]["ground_output"]
+    torch.save(blob, tmp_path / "v5.pt")
+    assert not StyleModel.load(tmp_path / "v5.pt").net.config.ground_output

@@ -38,6 +38,8 @@ Architecture (paper and its supplementary material; the rest is ours, as stated)
   then (ours, version 4) a fixed Gaussian low-pass in time of ``output_smoothing`` frames (default
   1, 33 ms: it leaves the judges' readings of real windows unchanged) so that the decoder's
   frame-to-frame noise does not become jerk; training sees the filtered output.
+- (ours, ``ground_output``, the shipped model's since its sixth training) ``transfer`` moves its output
+  vertically as one piece so that its feet stand at the content's height (:func:`match_ground`).
 
 Inputs are the per-frame features of :mod:`hsn_sim.generator.features` (root-relative joint
 positions and the root's ground velocity in the window's canonical frame), each channel
@@ -76,13 +78,14 @@ from hsn_sim.motion import Motion, contacts_of_soles, rotation_z, sole_points
 from hsn_sim.paths import policies_dir
 from hsn_sim.retarget import fit_skeleton
 
-MODEL_VERSION = 5  # 5: the pooled style code may also modulate the decoder's layers (style_modulation), and
+MODEL_VERSION = 6  # 6: transfer() may move its output to the content's ground height (ground_output)
+# 5: the pooled style code may also modulate the decoder's layers (style_modulation), and
 # the content code's instance normalisation may be left out (content_norm)
 # 4: the style code pooled over time, the content code pooled over blocks of frames
 # 3: the content code's route channels are configurable (default: the ground path). Older files load
-# as the version-5 network with what they were: version 4 without modulation, version 3 also with
-# per-frame style and unpooled content.
-READS_VERSIONS = (3, 4, 5)
+# as the version-6 network with what they were: version 5 without ground matching, version 4 also without
+# modulation, version 3 also with per-frame style and unpooled content.
+READS_VERSIONS = (3, 4, 5, 6)
 VERSION_4_CONFIG = {"style_modulation": False, "content_norm": "instance"}
 VERSION_3_CONFIG = {**VERSION_4_CONFIG, "style_pool": "frame", "content_pool": 1, "output_smoothing": 0.0}
 OLDER_CONFIGS = {3: VERSION_3_CONFIG, 4: VERSION_4_CONFIG}
@@ -104,6 +107,7 @@ class StyleNetConfig:
     output_smoothing: float = 1.0  # standard deviation (frames) of a fixed Gaussian low-pass on the decoder's output (0: none)
     style_modulation: bool = False  # the clip's mean style code also scales and shifts the decoder's layers (StyleModulation)
     content_norm: str = "instance"  # the content code's normalisation over time: "instance" or "none" (see CONTENT_NORMS)
+    ground_output: bool = False  # transfer() lifts or lowers its output to the content's ground height (match_ground)
 
 
 STYLE_POOLS = ("frame", "mean")
@@ -227,6 +231,16 @@ class StyleTransferNet(nn.Module):
             kernel = self.smoothing_kernel.to(out.dtype).expand(out.shape[1], 1, -1)
             out = nn.functional.conv1d(padded, kernel, groups=out.shape[1])
         return out.transpose(1, 2)
+
+
+def match_ground(motion: Motion, reference: Motion) -> Motion:
+    """``motion`` moved vertically, as one piece, so that the mean over its frames of the lowest sole point's
+    height is the reference's (the content's: its feet stand where the content's stand). The network's
+    features carry absolute heights; a whole-body vertical offset is not style (the diversity and the
+    judges' root-relative readings do not see it) but sinks the feet into the floor or lifts them."""
+    lowest = lambda m: sole_points(m.positions)[..., 2].min(-1).mean()  # noqa: E731
+    lift = float(lowest(reference) - lowest(motion))
+    return Motion(motion.positions + np.array([0.0, 0.0, lift]), motion.fps, {**motion.provenance, "ground_lift_m": lift})
 
 
 def gaussian_kernel(sigma: float) -> torch.Tensor:
@@ -409,7 +423,8 @@ class StyleModel(FeatureCodec):
             "style_source": str(style.provenance.get("source", "")),
             "style": style.provenance.get("style"),
         }
-        return self._to_motion(self.net.decode(h_c, h_s), content, yaw, shift, source)
+        out = self._to_motion(self.net.decode(h_c, h_s), content, yaw, shift, source)
+        return match_ground(out, content) if self.net.config.ground_output else out
 
     @torch.no_grad()
     def style_features(self, motion: Motion) -> np.ndarray:
