@@ -43,6 +43,7 @@ def cmd_train_style(args) -> int:
         "output_smoothing": args.output_smoothing,
         "style_modulation": args.style_modulation,
         "content_norm": args.content_norm,
+        "ground_output": args.ground_output,
     }
     net_config = StyleNetConfig(**{k: v for k, v in given.items() if v is not None})
     run = train_style(config, resume=args.resume, net_config=net_config)
@@ -249,6 +250,12 @@ def add_parsers(sub, train, evaluate) -> None:
         action=argparse.BooleanOptionalAction,
         default=None,
         help="the clip's mean style code also scales and shifts the decoder's layers (default: no, the paper's)",
+    )
+    p.add_argument(
+        "--ground-output",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="the trained model's transfer() stands its output on the content's ground height (default: no; training is unchanged)",
     )
     p.add_argument(
         "--content-norm",

@@ -38,7 +38,7 @@ Architecture (paper and its supplementary material; the rest is ours, as stated)
   then (ours, version 4) a fixed Gaussian low-pass in time of ``output_smoothing`` frames (default
   1, 33 ms: it leaves the judges' readings of real windows unchanged) so that the decoder's
   frame-to-frame noise does not become jerk; training sees the filtered output.
-- (ours, ``ground_output``, the shipped model's since its sixth training) ``transfer`` moves its output
+- (ours, ``ground_output``, off by default and in the shipped model) ``transfer`` moves its output
   vertically as one piece so that its feet stand at the content's height (:func:`match_ground`).
 
 Inputs are the per-frame features of :mod:`hsn_sim.generator.features` (root-relative joint
@@ -54,9 +54,10 @@ generated clip's and of n's style features. L = L_rec + 0.01 L_cst + 0.5 L_rte +
 (ours, ``foot_weight``) + w L_foot: the mean squared horizontal speed of the foot joints of the
 reconstruction and of the transfer output at the frames where m's sole points are planted
 (:func:`hsn_sim.motion.contacts_of_soles`), the content giving the steps; and (ours, ``mode_seeking_weight``,
-version 6's training) + w L_ms, the mode-seeking term of Mao et al. 2019 (:func:`mode_seeking`) between two
-transfers of the same contents in two styles: the label-conditioned discriminator of the critics
-had made every exemplar of a style label give nearly the same output.
+0 by default and for the shipped model) + w L_ms, the mode-seeking term of Mao et al. 2019
+(:func:`mode_seeking`) between two transfers of the same contents in two styles: with the
+label-conditioned discriminator of the critics every exemplar of a style label gave nearly the
+same output.
 
 Diversity at generation time comes from the style source: ``transfer(content, style)`` keeps the
 content's actions and route and takes the style of another clip; ``seed`` picks the style window
