@@ -10,6 +10,9 @@ self-transfers, the styles the transfers are read as, and linear probes of the c
   scored on D_R): the clip's mean style code and the content code (every 8th frame, route
   excluded) predicting the style and the content labels. A style code that predicts the content
   carries the action, a content code that predicts the style carries the style.
+- exemplar dependence: for 8 held-out contents (drawn with --seed + 1), transfers in the styles of 40
+  random labelled held-out windows; the share of the outputs' variance (root-relative joint
+  coordinates) that lies within the style sources' style labels (0: one output per label).
 
 Usage: python scripts/style_diagnostics.py MODEL.pt [MODEL.pt ...] [--seed 0]
 """
@@ -23,7 +26,7 @@ import numpy as np
 import torch
 
 from hsn_sim.data.dataset import Dataset
-from hsn_sim.generator.evaluate_style import WindowClassifier, _labelled, full_windows
+from hsn_sim.generator.evaluate_style import WindowClassifier, _labelled, full_windows, root_relative, variance_within_labels
 from hsn_sim.generator.features import window_features
 from hsn_sim.generator.style import StyleModel
 from hsn_sim.paths import cache_dir
@@ -60,6 +63,21 @@ def codes(model: StyleModel, ds: Dataset, windows) -> tuple[np.ndarray, np.ndarr
         styles.append(h_s[0].mean(0).numpy())
         contents.append(h_c[0, ::8, : model.net.config.content_channels].flatten().numpy())
     return np.array(styles), np.array(contents)
+
+
+def exemplar_dependence(model: StyleModel, ds: Dataset, seed: int, contents: int = 8, sources: int = 40) -> tuple[float, float]:
+    """(total, within-label) variance (m^2) of transfers of one content in the styles of random labelled
+    held-out windows, averaged over contents."""
+    windows = [w for w in full_windows(ds, "held_out") if ds.clips[w.clip].style is not None]
+    rng = np.random.default_rng(seed)
+    rows = []
+    for c in rng.choice(len(windows), contents, replace=False):
+        picks = rng.choice(len(windows), sources, replace=False)
+        x = ds.window_motion(windows[c])
+        outs = np.stack([root_relative(model.transfer(x, ds.window_motion(windows[s])).positions) for s in picks])
+        rows.append(variance_within_labels(outs, [ds.clips[windows[s].clip].style for s in picks]))
+    total, within = np.mean(rows, axis=0)
+    return float(total), float(within)
 
 
 def main() -> None:
@@ -102,6 +120,10 @@ def main() -> None:
                 f"{path} {name}: x's style {100 * x_style:.1f} %, y's style {100 * y_style:.1f} %, x's content {100 * x_content:.1f} %"
             )
             print(f"  styles named: {collections.Counter(s_pred).most_common()}")
+        total, within = exemplar_dependence(model, ds, args.seed + 1)
+        print(
+            f"{path} output variance {1e4 * total:.2f} cm^2, within style labels {1e4 * within:.2f} ({100 * within / total:.0f} %)"
+        )
         s_train, c_train = codes(model, ds, probe_train)
         s_test, c_test = codes(model, ds, probe_test)
         for key in ("style", "content"):

@@ -238,7 +238,7 @@ def test_a_version_3_file_loads_as_per_frame_style_and_unpooled_content(windows,
     torch.testing.assert_close(old.net.decode(*old.encode(x)), model.net.decode(*model.encode(x)))
     blob["model_version"] = 2
     torch.save(blob, tmp_path / "v2.pt")
-    with pytest.raises(ValueError, match="version 2, this hsn_sim needs version 3 or 4 or 5; retrain it"):
+    with pytest.raises(ValueError, match="version 2, this hsn_sim needs version 3 or 4 or 5 or 6; retrain it"):
         StyleModel.load(tmp_path / "v2.pt")
 
 
@@ -522,3 +522,16 @@ def test_a_version_5_file_loads_without_ground_matching(windows, tmp_path):
     del blob["config"]["ground_output"]
     torch.save(blob, tmp_path / "v5.pt")
     assert not StyleModel.load(tmp_path / "v5.pt").net.config.ground_output
+
+
+def test_variance_within_labels_by_hand():
+    """Outputs 0, 2 (label a) and 10 (label b): total variance var(0, 2, 10) = 56/3, within-label
+    (1 * 2 + 0 * 1) / 3 = 2/3; one output per label: no variance within."""
+    from hsn_sim.generator.evaluate_style import variance_within_labels
+
+    outputs = np.array([[0.0], [2.0], [10.0]])
+    total, within = variance_within_labels(outputs, ["a", "a", "b"])
+    assert total == pytest.approx(56 / 3) and within == pytest.approx(2 / 3)
+    assert variance_within_labels(outputs, ["a", "b", "c"])[1] == 0
+    with pytest.raises(ValueError, match="one label each"):
+        variance_within_labels(outputs, ["a", "b"])

@@ -142,6 +142,20 @@ def diversity(
     return float(np.mean(spreads))
 
 
+def variance_within_labels(outputs: np.ndarray, labels: list) -> tuple[float, float]:
+    """(total, within-label) variance of outputs (S, ...) made from S style sources with these labels: the
+    variance over the S of every coordinate, averaged over coordinates; within-label is the mean over
+    labels of that label's variance weighted by its count. Their ratio is how much of the spread depends
+    on the exemplar beyond its label (a model that maps every source of a label to one output: 0)."""
+    labels = np.asarray(labels)
+    if len(outputs) != len(labels) or len(labels) < 2:
+        raise ValueError(
+            f"variance_within_labels: {len(outputs)} outputs and {len(labels)} labels; give two or more, one label each"
+        )
+    within = sum(outputs[labels == v].var(0).mean() * np.sum(labels == v) for v in set(labels.tolist())) / len(labels)
+    return float(outputs.var(0).mean()), float(within)
+
+
 def frechet_distance(a: np.ndarray, b: np.ndarray) -> float:
     """||mu_a - mu_b||^2 + Tr(S_a + S_b - 2 (S_a S_b)^(1/2)) of two feature sets (N, D)."""
     mu_a, mu_b = a.mean(0), b.mean(0)
