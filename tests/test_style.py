@@ -56,7 +56,7 @@ def test_every_loss_term_is_a_finite_scalar(windows):
     pair = style_pairs(clips[:8], torch.Generator().manual_seed(0))
     assert np.all(clips[:8][pair.numpy()] != clips[:8])  # style sources come from other clips
     terms = model.losses(x, pair, foot_weight=0.3)
-    assert set(terms) == {"rec", "cst", "rte", "trn", "foot", "total"}
+    assert set(terms) == {"rec", "cst", "rte", "trn", "foot", "ms", "total"}
     for name, value in terms.items():
         assert value.shape == (), name
         assert torch.isfinite(value), name
@@ -65,6 +65,60 @@ def test_every_loss_term_is_a_finite_scalar(windows):
     torch.testing.assert_close(terms["total"], total)
     assert model.losses(x, pair, transfer_loss=False)["trn"] == 0
     assert model.losses(x, pair)["foot"] == 0  # the paper's objective by default
+    assert terms["ms"] == 0  # no mode-seeking term by default
+
+
+def test_mode_seeking_is_code_distance_over_output_distance():
+    """L_ms = 1 / (mean|out_a - out_b| / mean|code_a - code_b| + eps), by hand: outputs 0.5 apart everywhere,
+    codes 0.25 apart, L_ms = 1 / (2 + 1e-5); the gradient reaches the outputs, not the codes."""
+    from hsn_sim.generator.style import mode_seeking
+
+    out_a = torch.zeros(2, 3, 4, requires_grad=True)
+    out_b = torch.full((2, 3, 4), 0.5)
+    code_a = torch.zeros(2, 5, requires_grad=True)
+    code_b = torch.tensor([[0.25] * 5, [-0.25] * 5])
+    value = mode_seeking(out_a, out_b, code_a, code_b)
+    torch.testing.assert_close(value, torch.tensor(1 / (2 + 1e-5)))
+    value.backward()
+    # dL/d out_a = -1/r^2 * d r / d out_a, r = d_out / d_code, d d_out / d out_a = -sign(b - a) / 24 = -1/24
+    r = 2.0
+    torch.testing.assert_close(out_a.grad, torch.full((2, 3, 4), (1 / (r + 1e-5) ** 2) * (1 / 0.25) / 24))
+    assert code_a.grad is None or torch.all(code_a.grad == 0)
+    # outputs twice as far apart halve the term; identical codes give no pull and no division by zero
+    torch.testing.assert_close(
+        mode_seeking(torch.zeros(2, 3, 4), torch.ones(2, 3, 4), code_a, code_b), torch.tensor(1 / (4 + 1e-5))
+    )
+    assert torch.isfinite(mode_seeking(out_a, out_b, code_b, code_b)) and mode_seeking(out_a, out_b, code_b, code_b) < 1e-6
+    with pytest.raises(ValueError, match="one per output item"):
+        mode_seeking(out_a, out_b[:1], code_a, code_b)
+    # clipped at a bound below r = 2: the value of the bound, and no pull on the outputs any more
+    out_c = torch.zeros(2, 3, 4, requires_grad=True)
+    clipped = mode_seeking(out_c, out_b, code_a, code_b, bound=1.5)
+    torch.testing.assert_close(clipped, torch.tensor(1 / (1.5 + 1e-5)))
+    clipped.backward()
+    assert torch.all(out_c.grad == 0)
+    torch.testing.assert_close(mode_seeking(out_a, out_b, code_a, code_b, bound=3.0), value.detach())  # r = 2 < 3: as unbounded
+    with pytest.raises(ValueError, match="bound 0"):
+        mode_seeking(out_a, out_b, code_a, code_b, bound=0)
+
+
+def test_mode_seeking_term_compares_two_transfers_of_the_same_contents(windows):
+    from hsn_sim.generator.style import mode_seeking
+
+    feats, clips = windows
+    model = tiny_model(feats)
+    x = model.normalize(torch.as_tensor(feats[:8]))
+    pair = style_pairs(clips[:8], torch.Generator().manual_seed(0))
+    terms = model.losses(x, pair, generator=torch.Generator().manual_seed(1), mode_seeking_weight=0.7)
+    with torch.no_grad():
+        h_c, h_s = model.encode(x)
+        second = pair.roll(1)
+        expected = mode_seeking(
+            model.net.decode(h_c, h_s[pair]), model.net.decode(h_c, h_s[second]), h_s[pair].mean(1), h_s[second].mean(1)
+        )
+    torch.testing.assert_close(terms["ms"].detach(), expected)
+    plain = model.losses(x, pair, generator=torch.Generator().manual_seed(1))
+    torch.testing.assert_close(terms["total"], plain["total"] + 0.7 * terms["ms"])
 
 
 def test_tiny_model_overfits_eight_windows(windows):
@@ -100,7 +154,7 @@ def test_a_model_of_another_version_is_refused(windows, tmp_path):
     blob = torch.load(tmp_path / "m.pt", weights_only=False)
     blob["model_version"] = MODEL_VERSION + 1
     torch.save(blob, tmp_path / "new.pt")
-    with pytest.raises(ValueError, match=rf"version {MODEL_VERSION + 1}.*needs version 3 or 4 or {MODEL_VERSION}"):
+    with pytest.raises(ValueError, match=rf"version {MODEL_VERSION + 1}.*needs version 3 or 4 or 5 or {MODEL_VERSION}"):
         StyleModel.load(tmp_path / "new.pt")
     (tmp_path / "junk.pt").write_bytes(b"not a model")
     with pytest.raises(ValueError, match="junk.pt: not a hsn_sim style model"):
@@ -184,7 +238,7 @@ def test_a_version_3_file_loads_as_per_frame_style_and_unpooled_content(windows,
     torch.testing.assert_close(old.net.decode(*old.encode(x)), model.net.decode(*model.encode(x)))
     blob["model_version"] = 2
     torch.save(blob, tmp_path / "v2.pt")
-    with pytest.raises(ValueError, match="version 2, this hsn_sim needs version 3 or 4 or 5; retrain it"):
+    with pytest.raises(ValueError, match="version 2, this hsn_sim needs version 3 or 4 or 5 or 6; retrain it"):
         StyleModel.load(tmp_path / "v2.pt")
 
 
@@ -433,3 +487,51 @@ def test_discriminator_judges_each_label_column_and_skips_unlabelled_items():
         torch.testing.assert_close(disc.generator_loss(x, labels[:, 0]), torch.mean((first - 1) ** 2))
         fake = (torch.mean(first**2) + torch.mean(second**2)) / 2
         torch.testing.assert_close(disc.loss(x, labels, x, labels), real + fake)
+
+
+def test_ground_matching_moves_the_whole_output_to_the_contents_foot_height(windows, dataset):
+    """A content lowered by 3 cm: the matched motion is the original lifted by -3 cm, every joint alike,
+    and a model with ground_output gives transfer outputs whose mean lowest sole point is the content's."""
+    from hsn_sim.generator.style import match_ground
+    from hsn_sim.motion import Motion, sole_points
+
+    w = next(w for w in dataset.windows("held_out", length=120, stride=120) if w.length == 120)
+    motion = dataset.window_motion(w)
+    lowered = Motion(motion.positions - np.array([0.0, 0.0, 0.03]), motion.fps)
+    matched = match_ground(motion, lowered)
+    np.testing.assert_allclose(matched.positions, motion.positions - np.array([0.0, 0.0, 0.03]), atol=1e-9)
+    assert matched.provenance["ground_lift_m"] == pytest.approx(-0.03)
+    feats, _ = windows
+    model = tiny_model(feats)
+    grounded = StyleModel(StyleTransferNet(StyleNetConfig(**{**TINY.__dict__, "ground_output": True})), model.normalizer)
+    grounded.net.load_state_dict(model.net.state_dict())
+    style = dataset.window_motion(next(v for v in dataset.windows("train", length=120, stride=120) if v.length == 120))
+    plain, out = model.transfer(lowered, style), grounded.transfer(lowered, style)
+    lowest = lambda m: sole_points(m.positions)[..., 2].min(-1).mean()  # noqa: E731
+    assert lowest(out) == pytest.approx(lowest(lowered), abs=1e-9)
+    lift = out.positions - plain.positions
+    np.testing.assert_allclose(lift[..., :2], 0, atol=1e-12)
+    np.testing.assert_allclose(lift[..., 2], lift[0, 0, 2], atol=1e-9)
+
+
+def test_a_version_5_file_loads_without_ground_matching(windows, tmp_path):
+    model = tiny_model(windows[0])
+    model.save(tmp_path / "m.pt")
+    blob = torch.load(tmp_path / "m.pt", weights_only=False)
+    blob["model_version"] = 5
+    del blob["config"]["ground_output"]
+    torch.save(blob, tmp_path / "v5.pt")
+    assert not StyleModel.load(tmp_path / "v5.pt").net.config.ground_output
+
+
+def test_variance_within_labels_by_hand():
+    """Outputs 0, 2 (label a) and 10 (label b): total variance var(0, 2, 10) = 56/3, within-label
+    (1 * 2 + 0 * 1) / 3 = 2/3; one output per label: no variance within."""
+    from hsn_sim.generator.evaluate_style import variance_within_labels
+
+    outputs = np.array([[0.0], [2.0], [10.0]])
+    total, within = variance_within_labels(outputs, ["a", "a", "b"])
+    assert total == pytest.approx(56 / 3) and within == pytest.approx(2 / 3)
+    assert variance_within_labels(outputs, ["a", "b", "c"])[1] == 0
+    with pytest.raises(ValueError, match="one label each"):
+        variance_within_labels(outputs, ["a", "b"])

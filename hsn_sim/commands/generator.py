@@ -24,6 +24,8 @@ def cmd_train_style(args) -> int:
         lr_decay=args.lr_decay,
         transfer_loss=not args.no_transfer_loss,
         foot_weight=args.foot_weight,
+        mode_seeking_weight=args.mode_seeking_weight,
+        mode_seeking_bound=args.mode_seeking_bound,
         snapshot_every=args.snapshot_every,
         content_adversary=args.content_adversary,
         style_adversary=args.style_adversary,
@@ -41,6 +43,7 @@ def cmd_train_style(args) -> int:
         "output_smoothing": args.output_smoothing,
         "style_modulation": args.style_modulation,
         "content_norm": args.content_norm,
+        "ground_output": args.ground_output,
     }
     net_config = StyleNetConfig(**{k: v for k, v in given.items() if v is not None})
     run = train_style(config, resume=args.resume, net_config=net_config)
@@ -227,6 +230,18 @@ def add_parsers(sub, train, evaluate) -> None:
     p.add_argument(
         "--foot-weight", type=float, default=0.0, help="weight of the foot-contact term L_foot (0: the paper's losses)"
     )
+    p.add_argument(
+        "--mode-seeking-weight",
+        type=float,
+        default=0.0,
+        help="weight of the mode-seeking term L_ms between transfers of one content in two styles (0: none)",
+    )
+    p.add_argument(
+        "--mode-seeking-bound",
+        type=float,
+        default=None,
+        help="clip L_ms's ratio of output to style-code distance at this value, where its pull stops (default: not clipped)",
+    )
     p.add_argument("--learning-rate", type=float, default=5e-4)
     p.add_argument("--lr-decay", type=float, default=0.97, help="learning rate factor per epoch")
     p.add_argument("--snapshot-every", type=int, default=0, help="keep the model as epoch_N.pt every N epochs")
@@ -235,6 +250,12 @@ def add_parsers(sub, train, evaluate) -> None:
         action=argparse.BooleanOptionalAction,
         default=None,
         help="the clip's mean style code also scales and shifts the decoder's layers (default: no, the paper's)",
+    )
+    p.add_argument(
+        "--ground-output",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="the trained model's transfer() stands its output on the content's ground height (default: no; training is unchanged)",
     )
     p.add_argument(
         "--content-norm",

@@ -38,6 +38,8 @@ Architecture (paper and its supplementary material; the rest is ours, as stated)
   then (ours, version 4) a fixed Gaussian low-pass in time of ``output_smoothing`` frames (default
   1, 33 ms: it leaves the judges' readings of real windows unchanged) so that the decoder's
   frame-to-frame noise does not become jerk; training sees the filtered output.
+- (ours, ``ground_output``, off by default and in the shipped model) ``transfer`` moves its output
+  vertically as one piece so that its feet stand at the content's height (:func:`match_ground`).
 
 Inputs are the per-frame features of :mod:`hsn_sim.generator.features` (root-relative joint
 positions and the root's ground velocity in the window's canonical frame), each channel
@@ -51,7 +53,11 @@ included) plus MSE between the Gram matrices (over time, divided by its length) 
 generated clip's and of n's style features. L = L_rec + 0.01 L_cst + 0.5 L_rte + L_trn, and
 (ours, ``foot_weight``) + w L_foot: the mean squared horizontal speed of the foot joints of the
 reconstruction and of the transfer output at the frames where m's sole points are planted
-(:func:`hsn_sim.motion.contacts_of_soles`), the content giving the steps.
+(:func:`hsn_sim.motion.contacts_of_soles`), the content giving the steps; and (ours, ``mode_seeking_weight``,
+0 by default and for the shipped model) + w L_ms, the mode-seeking term of Mao et al. 2019
+(:func:`mode_seeking`) between two transfers of the same contents in two styles: with the
+label-conditioned discriminator of the critics every exemplar of a style label gave nearly the
+same output.
 
 Diversity at generation time comes from the style source: ``transfer(content, style)`` keeps the
 content's actions and route and takes the style of another clip; ``seed`` picks the style window
@@ -73,13 +79,14 @@ from hsn_sim.motion import Motion, contacts_of_soles, rotation_z, sole_points
 from hsn_sim.paths import policies_dir
 from hsn_sim.retarget import fit_skeleton
 
-MODEL_VERSION = 5  # 5: the pooled style code may also modulate the decoder's layers (style_modulation), and
+MODEL_VERSION = 6  # 6: transfer() may move its output to the content's ground height (ground_output)
+# 5: the pooled style code may also modulate the decoder's layers (style_modulation), and
 # the content code's instance normalisation may be left out (content_norm)
 # 4: the style code pooled over time, the content code pooled over blocks of frames
 # 3: the content code's route channels are configurable (default: the ground path). Older files load
-# as the version-5 network with what they were: version 4 without modulation, version 3 also with
-# per-frame style and unpooled content.
-READS_VERSIONS = (3, 4, 5)
+# as the version-6 network with what they were: version 5 without ground matching, version 4 also without
+# modulation, version 3 also with per-frame style and unpooled content.
+READS_VERSIONS = (3, 4, 5, 6)
 VERSION_4_CONFIG = {"style_modulation": False, "content_norm": "instance"}
 VERSION_3_CONFIG = {**VERSION_4_CONFIG, "style_pool": "frame", "content_pool": 1, "output_smoothing": 0.0}
 OLDER_CONFIGS = {3: VERSION_3_CONFIG, 4: VERSION_4_CONFIG}
@@ -101,6 +108,7 @@ class StyleNetConfig:
     output_smoothing: float = 1.0  # standard deviation (frames) of a fixed Gaussian low-pass on the decoder's output (0: none)
     style_modulation: bool = False  # the clip's mean style code also scales and shifts the decoder's layers (StyleModulation)
     content_norm: str = "instance"  # the content code's normalisation over time: "instance" or "none" (see CONTENT_NORMS)
+    ground_output: bool = False  # transfer() lifts or lowers its output to the content's ground height (match_ground)
 
 
 STYLE_POOLS = ("frame", "mean")
@@ -226,6 +234,16 @@ class StyleTransferNet(nn.Module):
         return out.transpose(1, 2)
 
 
+def match_ground(motion: Motion, reference: Motion) -> Motion:
+    """``motion`` moved vertically, as one piece, so that the mean over its frames of the lowest sole point's
+    height is the reference's (the content's: its feet stand where the content's stand). The network's
+    features carry absolute heights; a whole-body vertical offset is not style (the diversity and the
+    judges' root-relative readings do not see it) but sinks the feet into the floor or lifts them."""
+    lowest = lambda m: sole_points(m.positions)[..., 2].min(-1).mean()  # noqa: E731
+    lift = float(lowest(reference) - lowest(motion))
+    return Motion(motion.positions + np.array([0.0, 0.0, lift]), motion.fps, {**motion.provenance, "ground_lift_m": lift})
+
+
 def gaussian_kernel(sigma: float) -> torch.Tensor:
     """Normalised Gaussian weights over [-3 sigma, 3 sigma] frames; [1] for sigma 0."""
     if sigma == 0:
@@ -320,10 +338,15 @@ class StyleModel(FeatureCodec):
         transfer_loss: bool = True,
         foot_weight: float = 0.0,
         tensors: dict | None = None,
+        mode_seeking_weight: float = 0.0,
+        mode_seeking_bound: float | None = None,
     ) -> dict:
         """Every loss term for a batch x (B, T, 65, normalised); ``pair[b]`` is the style source of b for L_trn.
         ``foot_weight``: weight of L_foot, the foot sliding of the reconstruction and of the transfer
-        output where x's feet are planted (ours; 0: the paper's objective). A dict given as ``tensors``
+        output where x's feet are planted (ours; 0: the paper's objective). ``mode_seeking_weight``:
+        weight of L_ms (:func:`mode_seeking`, ours; 0: none) between the transfer output and a second
+        transfer of the same content in the style of ``pair`` rolled by one, its ratio clipped at
+        ``mode_seeking_bound`` (None: not clipped). A dict given as ``tensors``
         receives the codes "content" and "style" of x and, with L_trn, the transfer output "transfer"
         (for the training-only critics of :mod:`hsn_sim.generator.style_critics`)."""
         h_c, h_s = self.encode(x)
@@ -350,9 +373,21 @@ class StyleModel(FeatureCodec):
             terms["trn"] = torch.mean((c_hat - h_c) ** 2) + torch.mean((gram(s_hat) - gram(h_s_other)) ** 2)
             if contacts is not None:
                 terms["foot"] = terms["foot"] + self.foot_sliding(out, contacts)
+            terms["ms"] = torch.zeros(())
+            if mode_seeking_weight > 0:  # the same contents in a second set of styles: item b-1's style source
+                second = pair.roll(1)
+                out_2 = self.net.decode(h_c, h_s[second])
+                terms["ms"] = mode_seeking(out, out_2, h_s[pair].mean(1), h_s[second].mean(1), bound=mode_seeking_bound)
         else:
-            terms["trn"] = torch.zeros(())
-        terms["total"] = terms["rec"] + 0.01 * terms["cst"] + 0.5 * terms["rte"] + terms["trn"] + foot_weight * terms["foot"]
+            terms["trn"] = terms["ms"] = torch.zeros(())
+        terms["total"] = (
+            terms["rec"]
+            + 0.01 * terms["cst"]
+            + 0.5 * terms["rte"]
+            + terms["trn"]
+            + foot_weight * terms["foot"]
+            + mode_seeking_weight * terms["ms"]
+        )
         return terms
 
     # --- motions ---
@@ -389,7 +424,8 @@ class StyleModel(FeatureCodec):
             "style_source": str(style.provenance.get("source", "")),
             "style": style.provenance.get("style"),
         }
-        return self._to_motion(self.net.decode(h_c, h_s), content, yaw, shift, source)
+        out = self._to_motion(self.net.decode(h_c, h_s), content, yaw, shift, source)
+        return match_ground(out, content) if self.net.config.ground_output else out
 
     @torch.no_grad()
     def style_features(self, motion: Motion) -> np.ndarray:
@@ -423,6 +459,37 @@ def default_style_model() -> StyleModel:
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no pretrained style model; train one with `hsn-sim train style` and pass --model")
     return StyleModel.load(path)
+
+
+def mode_seeking(
+    out_a: torch.Tensor,
+    out_b: torch.Tensor,
+    code_a: torch.Tensor,
+    code_b: torch.Tensor,
+    eps: float = 1e-5,
+    bound: float | None = None,
+) -> torch.Tensor:
+    """The mode-seeking term of Mao et al. 2019 (MSGAN), L_ms = 1 / (r + eps), r = d_out / d_code: d_out the
+    mean absolute difference between two batches of outputs of the same contents (B, T, C), d_code that
+    between the style codes (B, C_sty) they were made with. Minimising it asks the outputs to differ as
+    much as their style codes do, so that a label-conditioned critic cannot collapse every exemplar of a
+    style label to one motion. The codes are the encoder's (in MSGAN they are drawn noise): their distance
+    is detached, so that the term cannot be lowered by drawing the style codes together. ``bound``: r is
+    clipped there (as in Yang et al. 2019, DSGAN), so that the pull stops once the outputs differ that much
+    (unbounded, r kept growing and the outputs drifted from their style labels)."""
+    if out_a.shape != out_b.shape or code_a.shape != code_b.shape or out_a.shape[0] != code_a.shape[0]:
+        raise ValueError(
+            f"mode_seeking: outputs {tuple(out_a.shape)} and {tuple(out_b.shape)}, codes {tuple(code_a.shape)} and "
+            f"{tuple(code_b.shape)}; give two outputs of one shape and two codes of one shape, one per output item"
+        )
+    if bound is not None and not bound > 0:
+        raise ValueError(f"mode_seeking: bound {bound}; give a ratio above 0, or None for no bound")
+    d_out = (out_a - out_b).abs().mean()
+    d_code = (code_a - code_b).abs().mean().detach().clamp(min=1e-8)  # identical codes: no pull, no division by zero
+    ratio = d_out / d_code
+    if bound is not None:
+        ratio = ratio.clamp(max=bound)
+    return 1.0 / (ratio + eps)
 
 
 def gram(h: torch.Tensor) -> torch.Tensor:
