@@ -11,7 +11,7 @@ totals (completion, goals reached, falls, rewinds, standing, pushes absorbed, me
 real-time factor, planning latency, underruns).
 
 Usage: python scripts/eval_controller.py [--policy DIR|zero] [--seeds 0-19,100-579] [--style LABEL|random]
-           [--no-rewind] [--hold 10] [--push] [--exclude-styles ''] [--json out.json]
+           [--no-rewind] [--hold 10] [--push] [--exclude-styles A,B] [--json out.json]
        python scripts/eval_controller.py --benchmark   (one 60 s scenario: the real-time factor)
 """
 
@@ -28,7 +28,6 @@ import torch
 from hsn_sim.controller import Controller, ControllerConfig
 from hsn_sim.controller.pushes import Pushes
 from hsn_sim.controller.setup import (
-    CONTROLLER_EXCLUDED_STYLES,
     CONTROLLER_POLICY,
     controller_generator,
     controller_policy,
@@ -69,8 +68,8 @@ def main() -> None:
     parser.add_argument(
         "--exclude-styles",
         type=excluded_styles_arg,
-        default=CONTROLLER_EXCLUDED_STYLES,
-        help=f"style label prefixes left out of the bank ('' for none; default {','.join(CONTROLLER_EXCLUDED_STYLES)})",
+        default=(),
+        help="style label prefixes left out of the bank, comma-separated (default: none, every style)",
     )
     parser.add_argument("--cache", default=str(cache_dir()))
     parser.add_argument("--json")

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from hsn_sim.commands.common import goal_arg, load_motion_or_window
-from hsn_sim.controller.setup import CONTROLLER_EXCLUDED_STYLES, CONTROLLER_POLICY, excluded_styles_arg
+from hsn_sim.controller.setup import CONTROLLER_POLICY, excluded_styles_arg
 from hsn_sim.paths import cache_dir
 
 
@@ -77,8 +77,8 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--exclude-styles",
         type=excluded_styles_arg,
-        default=CONTROLLER_EXCLUDED_STYLES,
-        help=f"style label prefixes left out of the memory bank, comma-separated ('' for none; default: {','.join(CONTROLLER_EXCLUDED_STYLES)})",
+        default=(),
+        help="style label prefixes left out of the memory bank, comma-separated (default: none, every style)",
     )
     p.add_argument("--cache")
     p.set_defaults(func=cmd_demo)

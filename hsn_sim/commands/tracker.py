@@ -349,7 +349,7 @@ def add_parsers(train, evaluate, export) -> None:
         "--controller-exclude-styles",
         type=excluded_styles_arg,
         help="with --controller-envs: comma-separated style label prefixes left out of the loop's memory bank, '' for "
-        "none (default: the controller's own, CONTROLLER_EXCLUDED_STYLES)",
+        "none (default: none, every walking style)",
     )
     p.add_argument("--init-from", help="exported policy folder to start from (fine-tuning; a new run with its own step count)")
     p.add_argument(

@@ -6,8 +6,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from hsn_sim.controller.setup import CONTROLLER_EXCLUDED_STYLES
-
 DEFAULT_GOALS = [(3.0, 0.0), (5.0, 3.0), (2.0, 5.0)]
 VIDEO_HOLD_SECONDS = 3.0  # a video goes on this long past the last goal, so that the stop is seen
 
@@ -30,7 +28,7 @@ class DemoConfig:
     rewind: bool = True
     save: str | None = None  # the recording (.npz)
     bvh: str | None = None  # the simulated motion as BVH
-    excluded_styles: tuple[str, ...] = CONTROLLER_EXCLUDED_STYLES
+    excluded_styles: tuple[str, ...] = ()  # style label prefixes left out of the memory bank
 
 
 def run_demo(config: DemoConfig) -> dict:

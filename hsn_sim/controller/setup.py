@@ -11,25 +11,17 @@ CONTROLLER_INTERP = "interp10"  # short transitions: a tracker stalls in the 40-
 # (seeds 10,000-10,019 without rewinding: 11 of 20 against 12 of 20; see the README).
 CONTROLLER_POLICY = "tracker"
 
-# Walking styles left out of the controller's memory bank by default (style label prefixes): today's tracker
-# falls far more often after a transition into them. Over 719 transitions of seeds 100-179, windows of
-# Bandai-Namco dataset 1's acted walks threw it at 32 % of theirs, dataset 2's "active" at 16 %, dataset 2's
-# other styles at 0-10 %; without these, 74 % and 72 % of the scenarios of seeds 100-259 and 260-419 complete
-# (with them 64 % and 66 %; see the controller tracker's model card). A setting: pass ``excluded_styles=()``
-# (``--exclude-styles ''``) for every style; the default stays until a tracker walks in all of them.
-CONTROLLER_EXCLUDED_STYLES = ("dataset-1_", "dataset-2_active")
 
-
-def demo_bank(cache: Path, excluded_styles: tuple[str, ...] = CONTROLLER_EXCLUDED_STYLES):
-    """The controller's memory bank: the walks of the cache's training split without ``excluded_styles``
-    (style label prefixes), or, with nothing imported, the packaged walk."""
+def demo_bank(cache: Path, excluded_styles: tuple[str, ...] = ()):
+    """The controller's memory bank: the walks of the cache's training split in every style, or without
+    ``excluded_styles`` (style label prefixes), or, with nothing imported, the packaged walk."""
     from hsn_sim.data.dataset import WALKS
     from hsn_sim.generator.search import cache_bank
 
     return cache_bank(cache, "train", contents=WALKS, exclude_styles=excluded_styles)
 
 
-def controller_generator(cache: Path, style_model=None, excluded_styles: tuple[str, ...] = CONTROLLER_EXCLUDED_STYLES):
+def controller_generator(cache: Path, style_model=None, excluded_styles: tuple[str, ...] = ()):
     """The controller's generator: :func:`demo_bank` and the short-transition interpolator."""
     from hsn_sim.generator.hierarchical import HierarchicalGenerator
     from hsn_sim.generator.interp import default_interp_model

@@ -98,7 +98,7 @@ class TrackerConfig:
     phase_obs: bool = False  # DeepMimic's one-clip mode: the clip's phase in the observation
     controller_envs: int = 0  # how many of the n_envs run the controller's loop (ControlTrack-v1 or -v0)
     controller_cache: str | None = None  # dataset cache whose training-split walks make their memory bank
-    controller_excluded_styles: list[str] | None = None  # style prefixes left out of that bank (None: the controller's)
+    controller_excluded_styles: list[str] | None = None  # style prefixes left out of that bank (None: none)
     controller_termination: float = 0.5  # m of mean body error that ends a ControlTrack-v0 episode
     init_from: str | None = None  # exported policy folder a new run starts from
     checkpoint_every: int = 1_000_000
@@ -191,13 +191,11 @@ def make_controller_env(generator, config: TrackerConfig, seed: int):
 
 def controller_generator(config: TrackerConfig):
     """The controller's generator, on the run's dataset cache, shared by the loop environments."""
-    from hsn_sim.controller.setup import CONTROLLER_EXCLUDED_STYLES
     from hsn_sim.controller.setup import controller_generator as generator_on
     from hsn_sim.paths import cache_dir
 
-    excluded = CONTROLLER_EXCLUDED_STYLES if config.controller_excluded_styles is None else config.controller_excluded_styles
     cache = Path(config.controller_cache) if config.controller_cache else cache_dir()
-    return generator_on(cache, excluded_styles=tuple(excluded))
+    return generator_on(cache, excluded_styles=tuple(config.controller_excluded_styles or ()))
 
 
 def make_loop_envs(generator, config: TrackerConfig, seed: int, n: int) -> DummyVecEnv:

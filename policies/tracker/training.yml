@@ -1,4 +1,4 @@
-motions: v1_train_ctrl40.npz
+motions: v1_train_ctrl40_runs4.npz
 eval_motions: v1_validation.npz
 env_id: hsn_sim/Track-v1
 task:
@@ -83,8 +83,9 @@ future_frames: 2
 far_frames: []
 termination_distance: 0.3
 phase_obs: false
-controller_envs: 0
+controller_envs: 16
 controller_cache: hsn_sim
+controller_excluded_styles: []
 controller_termination: 0.5
 init_from: null
 checkpoint_every: 1000000
