@@ -281,7 +281,7 @@ def test_a_v1_run_validates_checkpoints_its_sampler_and_resumes(library, tmp_pat
 
     # a milestone exported into a policy folder resumes on another machine, in a new run folder
     from hsn_sim.rl.policy import TrackerPolicy
-    from hsn_sim.rl.train import export_run, latest_checkpoint, run_from_policy
+    from hsn_sim.rl.train import export_run, latest_checkpoint, run_from_policy, saved_config
 
     milestone = export_run(run, tmp_path / "milestone", latest_checkpoint(run)[:2])
     assert TrackerPolicy.load(milestone).task == config.tracking
@@ -298,6 +298,8 @@ def test_a_v1_run_validates_checkpoints_its_sampler_and_resumes(library, tmp_pat
         assert np.array_equal(loaded["attempts"], f["attempts"])
     assert PPO.load(second / "Track-v1.zip").num_timesteps == 512
     assert len((second / "validation.csv").read_text().splitlines()) == 5  # the curve goes on
+    third = run_from_policy(milestone, tmp_path / "elsewhere", library_path, library_path, str(tmp_path / "cache"))
+    assert saved_config(third).controller_cache == str(tmp_path / "cache")  # this machine's, for loop environments
 
 
 def test_a_resumed_run_forgets_the_validations_after_its_checkpoint(library, tmp_path):

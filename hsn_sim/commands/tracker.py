@@ -156,7 +156,7 @@ def cmd_train_tracker(args) -> int:
 
         motions_path = _library_path(args.motions, "train", log_folder, cache) if args.motions else None
         eval_path = _library_path(args.eval_motions, "held_out", log_folder, cache) if args.eval_motions else None
-        resume = str(run_from_policy(Path(resume), log_folder, motions_path, eval_path))
+        resume = str(run_from_policy(Path(resume), log_folder, motions_path, eval_path, str(cache)))
     changes = (args.motions, args.eval_motions, args.learning_rate, args.task, args.ray)
     if resume and (any(changes) or args.controller_envs is not None or args.controller_exclude_styles is not None):
         _change_run_settings(Path(resume), args, log_folder, cache)

@@ -325,16 +325,24 @@ def latest_checkpoint(run: Path) -> tuple[Path, Path, int]:
     return zip_path, stats, steps
 
 
-def run_from_policy(policy: Path, log_folder: Path, motions: str | None = None, eval_motions: str | None = None) -> Path:
+def run_from_policy(
+    policy: Path,
+    log_folder: Path,
+    motions: str | None = None,
+    eval_motions: str | None = None,
+    controller_cache: str | None = None,
+) -> Path:
     """A new run folder that resumes an exported policy's training (its ``training.yml``, weights with
     the optimizer's state, statistics and sampler statistics) as a checkpoint, e.g. a milestone of
-    ``policies/`` on another machine. Its libraries are ``motions`` / ``eval_motions`` when given (the
-    recorded paths belong to the machine it was trained on)."""
+    ``policies/`` on another machine. Its libraries are ``motions`` / ``eval_motions`` when given, and the
+    memory bank of its loop environments comes from ``controller_cache`` (the recorded paths belong to the
+    machine it was trained on)."""
     policy = Path(policy)
     if not (policy / "training.yml").is_file():
         raise FileNotFoundError(f"{policy}: no training.yml; only a policy exported from a run can be resumed")
     saved = yaml.safe_load((policy / "training.yml").read_text())
-    saved.update({k: v for k, v in (("motions", motions), ("eval_motions", eval_motions)) if v})
+    given = (("motions", motions), ("eval_motions", eval_motions), ("controller_cache", controller_cache))
+    saved.update({k: v for k, v in given if v})
     missing = [f"{k}={saved[k]}" for k in ("motions", "eval_motions") if saved.get(k) and not Path(saved[k]).is_file()]
     if missing:
         raise FileNotFoundError(
