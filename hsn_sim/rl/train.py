@@ -99,7 +99,7 @@ class TrackerConfig:
     controller_envs: int = 0  # how many of the n_envs run the controller's loop (ControlTrack-v1 or -v0)
     controller_cache: str | None = None  # dataset cache whose training-split walks make their memory bank
     controller_excluded_styles: list[str] | None = None  # style prefixes left out of that bank (None: none)
-    controller_termination: float = 0.5  # m of mean body error that ends a ControlTrack-v0 episode
+    controller_termination: float = 0.5  # m of mean body error that ends an episode in the loop
     init_from: str | None = None  # exported policy folder a new run starts from
     checkpoint_every: int = 1_000_000
     eval_every: int = 500_000
