@@ -79,3 +79,17 @@ def test_track_v1_in_the_loop_is_the_controller_in_that_task_with_its_perturbati
     np.testing.assert_array_equal(controller.log.qpos[-1], reference.log.qpos[-1])
     with pytest.raises(ValueError, match="policy brings its own"):
         Controller(generator, object(), task=task)
+
+
+def test_the_loop_can_plan_through_the_style_model(dataset, generator):
+    from hsn_sim.generator.style import default_style_model
+
+    with pytest.raises(ValueError, match="this generator has none"):
+        ControllerLoopEnv(generator, style="random")
+    styled = HierarchicalGenerator(generator.bank, generator.interp, default_style_model())
+    env = gym.make("hsn_sim/ControlTrack-v1", generator=styled, style="random")
+    obs, _ = env.reset(seed=0, options={"scenario": 7})
+    assert env.unwrapped.controller.planner.style == "random"
+    for _ in range(5):
+        obs, _, terminated, truncated, _ = env.step(np.zeros(35, np.float32))
+    assert env.observation_space.contains(obs) and not terminated

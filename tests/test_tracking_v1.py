@@ -20,7 +20,7 @@ from hsn_sim.envs.tracking.references import held, packaged_library, standing_po
 from hsn_sim.envs.tracking.state import RefFrame, SimState
 
 FIXED = TrackingConfig(sampling=SamplingConfig(adaptive=False))  # each single env keeps its own statistics
-NO_LOOP_CHANGE = {"controller_envs": None, "controller_exclude_styles": None}  # resume arguments left out
+NO_LOOP_CHANGE = {"controller_envs": None, "controller_exclude_styles": None, "controller_style": None}  # left out
 
 
 @pytest.fixture(scope="module")
@@ -374,15 +374,17 @@ def test_a_resume_goes_on_with_environments_in_the_controllers_loop(tmp_path):
     (run / "config.yml").write_text(yaml.safe_dump(saved))
     args = argparse.Namespace(
         motions=None, eval_motions=None, learning_rate=None, task=None, ray=None, ray_workers=None,
-        controller_envs=2, controller_exclude_styles=(),
+        controller_envs=2, controller_exclude_styles=(), controller_style="random",
     )  # fmt: skip
     _change_run_settings(run, args, tmp_path, tmp_path / "cache")
     config = saved_config(run, None)
-    assert config.controller_envs == 2 and config.controller_excluded_styles == []
+    assert config.controller_envs == 2 and config.controller_excluded_styles == [] and config.controller_style == "random"
     assert config.controller_cache == str(tmp_path / "cache")
     assert "'controller_envs': 2" in (run / "changes.log").read_text()
     with pytest.raises(ValueError, match="at least one batched env of n_envs=64"):
         TrackerConfig(motions="", controller_envs=64)
+    with pytest.raises(ValueError, match="give controller_envs too"):
+        TrackerConfig(motions="", controller_style="random")
 
 
 def test_restoring_a_saved_state_replays_exactly_and_forgets_later_warnings(library):

@@ -97,6 +97,8 @@ def _change_run_settings(run: Path, args, log_folder: Path, cache: Path) -> None
         changed["controller_cache"] = str(cache)  # this machine's (an exported milestone keeps only its name)
     if args.controller_exclude_styles is not None:
         changed["controller_excluded_styles"] = list(args.controller_exclude_styles)
+    if args.controller_style is not None:
+        changed["controller_style"] = args.controller_style or None  # '': plans without the style model
     (run / "config.yml").write_text(yaml.safe_dump({**saved, **changed}, sort_keys=False))
     logged = {**changed, **({"task": differences} if args.task else {})}
     with open(run / "changes.log", "a") as f:
@@ -135,6 +137,7 @@ def cmd_train_tracker(args) -> int:
         **(
             {} if args.controller_exclude_styles is None else {"controller_excluded_styles": list(args.controller_exclude_styles)}
         ),
+        controller_style=args.controller_style or None,
         init_from=args.init_from,
         **({"ray": args.ray, "ray_workers": args.ray_workers or 1} if args.ray else {}),
     )
@@ -158,7 +161,8 @@ def cmd_train_tracker(args) -> int:
         eval_path = _library_path(args.eval_motions, "held_out", log_folder, cache) if args.eval_motions else None
         resume = str(run_from_policy(Path(resume), log_folder, motions_path, eval_path, str(cache)))
     changes = (args.motions, args.eval_motions, args.learning_rate, args.task, args.ray)
-    if resume and (any(changes) or args.controller_envs is not None or args.controller_exclude_styles is not None):
+    loop_changes = (args.controller_envs, args.controller_exclude_styles, args.controller_style)
+    if resume and (any(changes) or any(c is not None for c in loop_changes)):
         _change_run_settings(Path(resume), args, log_folder, cache)
     run = train_tracker(config, resume=resume, timesteps=args.timesteps)
     print(f"run folder: {run}")
@@ -350,6 +354,11 @@ def add_parsers(train, evaluate, export) -> None:
         type=excluded_styles_arg,
         help="with --controller-envs: comma-separated style label prefixes left out of the loop's memory bank, '' for "
         "none (default: none, every walking style)",
+    )
+    p.add_argument(
+        "--controller-style",
+        help="with --controller-envs (Track-v1): the loop's plans pass through the style model, in this style label or "
+        "'random' as `hsn-sim demo --style` (with --resume, '' goes back to plans without it)",
     )
     p.add_argument("--init-from", help="exported policy folder to start from (fine-tuning; a new run with its own step count)")
     p.add_argument(

@@ -13,7 +13,9 @@ Observation, action and reward are Track-v0's, or with ``task`` (a
 (the same policy runs in both). ``terminated``: a fall, a physics error, or the mean body error beyond
 ``termination_distance`` (0.5 m: wider than Track-v0's 0.3 m, so that the policy practises recovering
 from the errors transitions cause).
-``truncated``: every goal reached, or the scenario's time limit. Scenario seeds are drawn from the
+With ``style`` (a style label or ``'random'``, as ``hsn-sim demo --style``) each plan passes through
+the generator's style model, as the controller's plans then do. ``truncated``: every goal reached, or
+the scenario's time limit. Scenario seeds are drawn from the
 environment's random generator at and above ``MIN_SCENARIO_SEED``, so that they never meet the
 evaluation's seeds 0-19.
 """
@@ -42,11 +44,14 @@ class ControllerLoopEnv(gym.Env):
         termination_distance: float = 0.5,
         far_frames: tuple[int, ...] = (),
         task: TrackingConfig | None = None,
+        style: str | None = None,
     ):
         super().__init__()
         if not isinstance(generator, HierarchicalGenerator):
             raise TypeError(f"generator must be a HierarchicalGenerator, got {type(generator).__name__}")
-        self.generator, self.task = generator, task
+        if style is not None and generator.style_model is None:
+            raise ValueError(f"style {style!r} passes each plan through the style model; this generator has none")
+        self.generator, self.task, self.style = generator, task, style
         self.termination_distance = termination_distance
         if task is not None:
             if task.observation.phase:
@@ -66,7 +71,13 @@ class ControllerLoopEnv(gym.Env):
         options = options or {}
         scenario = int(options.get("scenario", self.np_random.integers(MIN_SCENARIO_SEED, 2**31)))
         self.controller = Controller.scenario(
-            self.generator, None, scenario, future_frames=self.future_frames, far_frames=self.far_frames, task=self.task
+            self.generator,
+            None,
+            scenario,
+            future_frames=self.future_frames,
+            far_frames=self.far_frames,
+            task=self.task,
+            style=self.style,
         )
         self.steps_left = int(round(self.controller.duration * CONTROL_HZ))
         return self.controller.obs, {"scenario": scenario, "goals": len(self.controller.goals)}

@@ -99,6 +99,7 @@ class TrackerConfig:
     controller_envs: int = 0  # how many of the n_envs run the controller's loop (ControlTrack-v1 or -v0)
     controller_cache: str | None = None  # dataset cache whose training-split walks make their memory bank
     controller_excluded_styles: list[str] | None = None  # style prefixes left out of that bank (None: none)
+    controller_style: str | None = None  # Track-v1: the loop's plans through the style model (a label or 'random')
     controller_termination: float = 0.5  # m of mean body error that ends an episode in the loop
     init_from: str | None = None  # exported policy folder a new run starts from
     checkpoint_every: int = 1_000_000
@@ -119,6 +120,8 @@ class TrackerConfig:
                 f"batch_size {self.batch_size} is larger than a rollout (n_steps {self.n_steps} x {self.envs_total} envs)"
             )
         if self.env_id == ENV_ID:
+            if self.controller_style is not None and not self.controller_envs:
+                raise ValueError("controller_style styles the controller's loop: give controller_envs too")
             if self.controller_envs >= self.n_envs:
                 raise ValueError(
                     f"controller_envs {self.controller_envs}: Track-v1 keeps at least one batched env of n_envs={self.n_envs}"
@@ -195,7 +198,12 @@ def controller_generator(config: TrackerConfig):
     from hsn_sim.paths import cache_dir
 
     cache = Path(config.controller_cache) if config.controller_cache else cache_dir()
-    return generator_on(cache, excluded_styles=tuple(config.controller_excluded_styles or ()))
+    style_model = None
+    if config.controller_style is not None:
+        from hsn_sim.generator.style import default_style_model
+
+        style_model = default_style_model()
+    return generator_on(cache, style_model, tuple(config.controller_excluded_styles or ()))
 
 
 def make_loop_envs(generator, config: TrackerConfig, seed: int, n: int) -> DummyVecEnv:
@@ -203,7 +211,14 @@ def make_loop_envs(generator, config: TrackerConfig, seed: int, n: int) -> Dummy
     from hsn_sim.controller.env import control_track_v1
 
     task = config.tracking
-    loop = DummyVecEnv([lambda: control_track_v1(generator, task, termination_distance=config.controller_termination)] * n)
+    loop = DummyVecEnv(
+        [
+            lambda: control_track_v1(
+                generator, task, termination_distance=config.controller_termination, style=config.controller_style
+            )
+        ]
+        * n
+    )
     loop.seed(seed)
     return loop
 
