@@ -10,8 +10,6 @@ from __future__ import annotations
 import argparse
 import sys
 
-import numpy as np
-
 from hsn_sim.envs.library import MotionLibrary
 
 
@@ -35,7 +33,7 @@ def main(argv: list[str] | None = None) -> int:
     out = library.reweighted(dict(args.scale))
     before, after = library.weights / library.weights.sum(), out.weights / out.weights.sum()
     for pattern, factor in args.scale:
-        hits = np.array([pattern in c.name for c in library.clips])
+        hits = library.named(pattern)
         print(f"{pattern!r} x{factor:g}: {hits.sum()} clips, sampling share {before[hits].sum():.3f} -> {after[hits].sum():.3f}")
     out.save(args.output)
     print(f"wrote {args.output}")

@@ -33,14 +33,14 @@ def observed_frames(policy, task, future_frames: int | None, far_frames) -> tupl
 def tracking_env(policy, clip: Clip, future_frames: int, far_frames: tuple[int, ...], task=None):
     """The environment for ``policy`` tracking ``clip``; with no policy (training in the loop), Track-v1 in
     ``task`` (a :class:`~hsn_sim.envs.tracking.TrackingConfig`) or, without one, Track-v0."""
-    policy_task = getattr(policy, "task", None)
-    if policy_task is not None or (policy is None and task is not None):
+    config = getattr(policy, "task", None)
+    if config is not None:
+        config = config.evaluation()
+    elif task is not None:  # training: the task's perturbations stay; the start is the controller's, not the sampler's
+        config = task.replace(sampling=dataclasses.replace(task.sampling, adaptive=False))
+    if config is not None:
         from hsn_sim.envs.tracking import TrackingEnv
 
-        if policy_task is not None:
-            config = policy_task.evaluation()
-        else:  # training: the task's perturbations stay; the start is the controller's, not the sampler's
-            config = task.replace(sampling=dataclasses.replace(task.sampling, adaptive=False))
         config = config.replace(termination=dataclasses.replace(config.termination, distance=np.inf))
         env = TrackingEnv(MotionLibrary([clip]), config)
     else:

@@ -121,11 +121,15 @@ class MotionLibrary:
         for pattern, factor in scales.items():
             if not (np.isfinite(factor) and factor >= 0):
                 raise ValueError(f"weight factor for {pattern!r} must be a non-negative number, got {factor}")
-            hits = np.array([pattern in c.name for c in self.clips])
+            hits = self.named(pattern)
             if not hits.any():
                 raise ValueError(f"no clip name contains {pattern!r}")
             weights[hits] *= factor
         return MotionLibrary(self.clips, weights)
+
+    def named(self, pattern: str) -> np.ndarray:
+        """(clips,) bool: whose names contain ``pattern``."""
+        return np.array([pattern in c.name for c in self.clips])
 
     @property
     def frames(self) -> int:
