@@ -6,9 +6,8 @@ from __future__ import annotations
 from pathlib import Path
 
 CONTROLLER_INTERP = "interp10"  # short transitions: a tracker stalls in the 40-frame ones (they glide instead of stepping)
-# The Track-v1 tracker, the one policy of the demo, the controller and `hsn-sim eval tracker`; the Track-v0
-# policies/tracker_controller (trained on in the controller's own loop) completes about as many scenarios
-# (seeds 10,000-10,019 without rewinding: 11 of 20 against 12 of 20; see the README).
+# The Track-v1 tracker, the one policy of the demo, the controller and `hsn-sim eval tracker` (its card
+# gives its scenarios on the selection seeds; the Track-v0 policies/tracker_controller is kept for comparison).
 CONTROLLER_POLICY = "tracker"
 
 
