@@ -387,6 +387,24 @@ def test_a_resume_goes_on_with_environments_in_the_controllers_loop(tmp_path):
         TrackerConfig(motions="", controller_style="random")
 
 
+def test_the_cli_resumes_a_loop_run_with_its_plans_styled(tmp_path, monkeypatch):
+    import yaml
+
+    import hsn_sim.rl.train
+    from hsn_sim.cli import main
+
+    run = tmp_path / "Track-v1_1"
+    run.mkdir()
+    saved = {"motions": "a.npz", "timesteps": 100, "n_envs": 64, "controller_envs": 16, "controller_cache": "c"}
+    (run / "config.yml").write_text(yaml.safe_dump(saved))
+    resumed = {}
+    monkeypatch.setattr(hsn_sim.rl.train, "train_tracker", lambda config, resume, timesteps: resumed.update(run=resume))
+    assert main(["train", "tracker", "--resume", str(run), "--controller-style", "random"]) == 0
+    assert resumed["run"] == str(run)
+    config = hsn_sim.rl.train.saved_config(run, None)
+    assert config.controller_envs == 16 and config.controller_style == "random"
+
+
 def test_restoring_a_saved_state_replays_exactly_and_forgets_later_warnings(library):
     from hsn_sim.envs.tracking.batch import TrackingBatch
 

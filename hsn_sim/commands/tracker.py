@@ -137,7 +137,7 @@ def cmd_train_tracker(args) -> int:
         **(
             {} if args.controller_exclude_styles is None else {"controller_excluded_styles": list(args.controller_exclude_styles)}
         ),
-        controller_style=args.controller_style or None,
+        controller_style=None if args.resume else args.controller_style or None,  # a resume's: _change_run_settings
         init_from=args.init_from,
         **({"ray": args.ray, "ray_workers": args.ray_workers or 1} if args.ray else {}),
     )
