@@ -220,3 +220,11 @@ def test_a_track_v1_run_with_environments_in_the_controllers_loop(tiny_run, impo
         assert f["attempts"].sum() > 0  # the batched part's sampler, found beneath the loop's part
     envs = make_vec_env(MotionLibrary.load(root / "lib.npz"), config, 0, 3, 1, controller_generator(config))
     assert envs.num_envs == 3 and start_sampler(envs) is envs.venv.parts[0].batch.sampler
+
+
+def test_the_controllers_loop_refuses_a_cache_without_an_import(tmp_path):
+    from hsn_sim.rl.train import ENV_ID, controller_generator
+
+    config = TrackerConfig(motions="lib.npz", env_id=ENV_ID, controller_envs=1, controller_cache=str(tmp_path))
+    with pytest.raises(FileNotFoundError, match=f"controller_cache {tmp_path}: no imported dataset"):
+        controller_generator(config)

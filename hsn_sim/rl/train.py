@@ -197,7 +197,14 @@ def controller_generator(config: TrackerConfig):
     from hsn_sim.controller.setup import controller_generator as generator_on
     from hsn_sim.paths import cache_dir
 
+    from hsn_sim.data.dataset import list_imports
+
     cache = Path(config.controller_cache) if config.controller_cache else cache_dir()
+    if not list_imports(cache):  # the demo's packaged bank would change what the run trains on
+        raise FileNotFoundError(
+            f"controller_cache {cache}: no imported dataset for the loop's memory bank; run `hsn-sim data import` "
+            "or resume with --controller-envs N --cache FOLDER"
+        )
     style_model = None
     if config.controller_style is not None:
         from hsn_sim.generator.style import default_style_model
