@@ -258,6 +258,40 @@ def test_foot_locking_holds_a_sliding_planted_foot(dataset):
     np.testing.assert_allclose(out[:, list(LEGS["right"])], positions[:, list(LEGS["right"])], atol=1e-9)
 
 
+def test_restyled_windows_have_their_planted_feet_held_as_transitions_do(bank):
+    """The style network's output slides its feet as the interpolator's does; captured windows stay as captured."""
+    from hsn_sim.generator.footlock import LEGS, PLANTED_SPEED
+    from hsn_sim.generator.hierarchical import HierarchicalGenerator
+    from hsn_sim.generator.style import default_style_model
+    from hsn_sim.metrics import CONTACT_HEIGHT
+    from hsn_sim.motion import sole_points
+
+    interp, style = InterpModel(Interpolator(InterpConfig(frames=10))), default_style_model()
+    start, goals = bank.motion(3).slice(0, 2), [[4.0, 0.0], [4.0, 4.0]]
+    legs = [j for leg in LEGS.values() for j in leg[1:]]  # the hips stay where the pelvis puts them
+    upper = [j for j in range(len(canonical().names)) if j not in legs]
+    for chosen in (None, "random"):
+        held = HierarchicalGenerator(bank, interp, style).generate(start=start, goals=goals, style=chosen, seed=4)
+        free = HierarchicalGenerator(bank, interp, style, foot_locking=False).generate(
+            start=start, goals=goals, style=chosen, seed=4
+        )
+        np.testing.assert_array_equal(held.positions[:, upper], free.positions[:, upper])
+        first = 1 + 8  # the start frame and the first transition's inner frames
+        window = slice(first, first + held.provenance["window_frames"][0])
+        if chosen is None:  # captured motion: untouched
+            np.testing.assert_array_equal(held.positions[window], free.positions[window])
+        else:  # the ankles planted by footlock's rule (low and slower than PLANTED_SPEED) slow down
+            low = sole_points(free.positions)[window, :, 2].reshape(-1, 2, 2).min(axis=2) < CONTACT_HEIGHT
+            ankles = [LEGS[side][2] for side in ("left", "right")]
+            speeds = [
+                np.linalg.norm(np.diff(m.positions[:, ankles, :2], axis=0), axis=2)[window.start - 1 : window.stop - 1] * m.fps
+                for m in (held, free)
+            ]
+            planted = low & (speeds[1] < PLANTED_SPEED)
+            assert planted.sum() > 10
+            assert speeds[0][planted].mean() < 0.5 * speeds[1][planted].mean()
+
+
 def test_goal_mode_windows_begin_where_the_motion_ends(bank):
     """Motion matching: after motion, a window is chosen to begin the way the motion ends, its frame 0 is put
     where the motion ends, and it plays from frame N - 1, so the N-frame transition stands in for its first

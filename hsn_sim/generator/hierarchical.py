@@ -5,7 +5,10 @@ state, a transition, the first reference window (restyled when a style is asked 
 and so on, then a transition into the end state when one is given (without an end state the
 motion ends with S^L). Each transition has N = 40 frames, its first and last being the states it
 joins, so N - 2 new frames go between two pieces; in them, planted feet are held in place
-(:mod:`hsn_sim.generator.footlock`; ``foot_locking=False`` turns it off).
+(:mod:`hsn_sim.generator.footlock`; ``foot_locking=False`` turns it off). Restyled windows are the
+style network's output, not captured motion, and their feet slide as the transitions' do: their planted
+feet are held in place too (full sequences in random styles skate 1.28x real instead of 1.30x; taking
+the captured window's contacts as the planted frames instead gave 1.29x).
 
 Placement. The plan is a list of ground goals (the user's, or the paper's random sub-goals). A
 segment towards a goal expects a transition first, which covers about the current root speed
@@ -204,8 +207,9 @@ class HierarchicalGenerator:
         for piece in pieces + ([after] if after is not None else []):
             inner = self.interp.transition(previous, piece)
             shown = piece if piece is not after else after[:1]
+            restyled = style_source is not None and piece is not after
             frames += [inner, shown]
-            editable += [np.ones(len(inner), bool), np.zeros(len(shown), bool)]
+            editable += [np.ones(len(inner), bool), np.full(len(shown), restyled)]
             previous = piece
         positions = np.concatenate(frames)
         if self.foot_locking:

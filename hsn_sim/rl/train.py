@@ -195,9 +195,8 @@ def make_controller_env(generator, config: TrackerConfig, seed: int):
 def controller_generator(config: TrackerConfig):
     """The controller's generator, on the run's dataset cache, shared by the loop environments."""
     from hsn_sim.controller.setup import controller_generator as generator_on
-    from hsn_sim.paths import cache_dir
-
     from hsn_sim.data.dataset import list_imports
+    from hsn_sim.paths import cache_dir
 
     cache = Path(config.controller_cache) if config.controller_cache else cache_dir()
     if not list_imports(cache):  # the demo's packaged bank would change what the run trains on
