@@ -292,6 +292,21 @@ def test_restyled_windows_have_their_planted_feet_held_as_transitions_do(bank):
             assert speeds[0][planted].mean() < 0.5 * speeds[1][planted].mean()
 
 
+def test_keep_route_puts_a_drifted_transfer_back_on_its_contents_route_and_keeps_its_sway(bank):
+    from hsn_sim.generator.hierarchical import ROUTE_SMOOTHING, keep_route
+
+    content = bank.motion(11)
+    root = content.positions[:, :1] * [1.0, 1.0, 0.0]
+    drifted = Motion((content.positions - root) @ rotation_z(0.3).T + root + [0.4, -0.2, 0.0], content.fps)
+    # every frame turned by 0.3 rad about its root and moved by 0.45 m: a constant error, all of it taken out
+    np.testing.assert_allclose(keep_route(drifted, content).positions, content.positions, atol=1e-6)
+    inner = slice(int(ROUTE_SMOOTHING * content.fps), len(content) - int(ROUTE_SMOOTHING * content.fps))
+    sway = np.zeros_like(content.positions)
+    sway[..., 1] = 0.05 * np.sin(2 * np.pi * np.arange(len(content)) / 10)[:, None]  # 3 periods per second
+    swaying = Motion(content.positions + sway, content.fps)
+    np.testing.assert_allclose(keep_route(swaying, content).positions[inner], swaying.positions[inner], atol=1e-6)
+
+
 def test_goal_mode_windows_begin_where_the_motion_ends(bank):
     """Motion matching: after motion, a window is chosen to begin the way the motion ends, its frame 0 is put
     where the motion ends, and it plays from frame N - 1, so the N-frame transition stands in for its first

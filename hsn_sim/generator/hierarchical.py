@@ -53,6 +53,31 @@ MAX_SEGMENTS_PER_GOAL = 3  # goal mode: windows placed until one ends within GOA
 GOAL_TOLERANCE = 0.4  # m: within the controller's 0.5 m goal radius, by the reference's usual tracking error
 
 
+ROUTE_SMOOTHING = 1.0  # s: keep_route corrects drift slower than this, not a style's sway within a stride
+
+
+def keep_route(output: Motion, content: Motion) -> Motion:
+    """``output`` (a transfer of ``content``) turned and moved, frame by frame, by the heading and ground offset
+    between the two smoothed over ``ROUTE_SMOOTHING``, so that it follows the content's route. The network
+    decodes its root by integrating velocities, and its path drifts from the content's (a median 0.22 m
+    and 4 degrees by the end of a 120-frame window, up to 1.2 m and 23 degrees); the next window is placed
+    where the content ends, so a short transition had to cover the gap, at up to 4.6 m/s."""
+    from scipy.ndimage import uniform_filter1d
+
+    width = max(1, int(round(ROUTE_SMOOTHING * output.fps)))
+    smooth = lambda x: uniform_filter1d(x, width, axis=0, mode="nearest")  # noqa: E731
+    heading = lambda m: np.unwrap(np.arctan2(*facing_directions(m.positions)[:, ::-1].T))  # noqa: E731
+    turn = smooth(heading(content) - heading(output))
+    c, s = np.cos(turn), np.sin(turn)
+    root = output.positions[:, :1, :2]
+    rel = output.positions[..., :2] - root
+    turned = output.positions.copy()
+    turned[..., 0] = root[..., 0] + c[:, None] * rel[..., 0] - s[:, None] * rel[..., 1]
+    turned[..., 1] = root[..., 1] + s[:, None] * rel[..., 0] + c[:, None] * rel[..., 1]
+    turned[..., :2] += smooth(content.positions[:, 0, :2] - root[:, 0])[:, None]
+    return Motion(turned, output.fps, output.provenance)
+
+
 def _window_start(here: np.ndarray, across: float, goal: np.ndarray, gap: float, heading: float):
     """Where a window starts: ``gap`` metres from ``here`` along ``across``, at most half the way to ``goal``;
     with the direction from there to the goal (``heading`` if it is there) and the distance left."""
@@ -200,7 +225,7 @@ class HierarchicalGenerator:
         for p in placements:
             window = self.bank.window(p)
             if style_source is not None:
-                window = self.style_model.transfer(window, style_source, seed=int(rng.integers(2**31)))
+                window = keep_route(self.style_model.transfer(window, style_source, seed=int(rng.integers(2**31))), window)
             pieces.append(window.transformed(p.yaw, p.translation).positions)
         frames, editable = [before[-1:]], [np.zeros(1, bool)]
         previous = before
