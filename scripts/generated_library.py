@@ -15,7 +15,10 @@ body velocities equal to the positions' finite differences, and no frame whose b
 exceeds the real data's 99th percentile times --jump-margin (a join between windows that jumps).
 Rejected sequences are listed.
 
-Usage: python scripts/generated_library.py -o gen.npz [--per-style 10 | --sequences 60] [--set train]
+With --restyle (and --per-style K) the windows come from every style and are restyled by the pretrained
+style model into each style in turn, as the controller's plans are with ``--style LABEL``.
+
+Usage: python scripts/generated_library.py -o gen.npz [--per-style 10 [--restyle] | --sequences 60] [--set train]
        [--seconds 10] [--controller [--hold 3]] [--merge real.npz --share 0.3]
 """
 
@@ -64,18 +67,21 @@ def banks(dataset: Dataset, which: str, per_style: bool) -> dict[str, MemoryBank
     }
 
 
-def sequence(generator: HierarchicalGenerator, rng: np.random.Generator, frames: int | None):
+def sequence(generator: HierarchicalGenerator, rng: np.random.Generator, frames: int | None, style: str | None = None):
     bank = generator.bank
     start = bank.motion(int(rng.integers(len(bank)))).slice(0, 2)
     fx, fy = facing_directions(start.positions[-1:])[0]
     goals = scenario_goals(start.positions[-1, 0, :2], float(np.arctan2(fy, fx)), int(rng.integers(2**31)))
-    motion = generator.generate(start=start, goals=goals, seed=int(rng.integers(2**31)))
+    motion = generator.generate(start=start, goals=goals, style=style, seed=int(rng.integers(2**31)))
     return motion.slice(0, frames) if frames and len(motion) > frames else motion
 
 
-def controller_sequence(generator: HierarchicalGenerator, rng: np.random.Generator, frames: int | None, hold: float):
-    """A reference planned as the controller plans a scenario, as its reference buffer's clip."""
-    planner = Planner(generator, None, int(rng.integers(2**31)), HUMANOID)
+def controller_sequence(
+    generator: HierarchicalGenerator, rng: np.random.Generator, frames: int | None, hold: float, style: str | None = None
+):
+    """A reference planned as the controller plans a scenario (``style``: as ``hsn-sim demo --style``), as its
+    reference buffer's clip."""
+    planner = Planner(generator, style, int(rng.integers(2**31)), HUMANOID)
     start = planner.start_pose(())  # standing at the origin facing +X, as a scenario's first pose
     goals = scenario_goals(start[-1, 0, :2], 0.0, int(rng.integers(2**31)))
     queue = GoalQueue(start[-1, 0, :2], goals, None)
@@ -104,23 +110,40 @@ def main() -> None:
     )
     parser.add_argument("--controller", action="store_true", help="sequences planned as the controller plans them, from standing")
     parser.add_argument("--hold", type=float, default=3.0, help="with --controller: seconds of standing after the stop")
+    parser.add_argument(
+        "--restyle",
+        action="store_true",
+        help="with --per-style: windows of every style restyled by the style model into each style (what the "
+        "controller's --style plans), instead of each style's own windows",
+    )
     parser.add_argument("--cache", default=str(cache_dir()))
     args = parser.parse_args()
+    if args.restyle and not args.per_style:
+        parser.error("--restyle makes K sequences per style: give --per-style K")
     torch.set_num_threads(1)
     dataset = Dataset.load(args.cache)
     interp = default_interp_model(args.interp)
     rng = np.random.default_rng(args.seed)
     frames = int(round(args.seconds * 30)) if args.seconds else None
-    kind = "controller" if args.controller else "walks"
+    kind = ("controller" if args.controller else "walks") + ("-restyled" if args.restyle else "")
+    per_style = banks(dataset, args.set, bool(args.per_style))
+    if args.restyle:
+        from hsn_sim.generator.style import default_style_model
+
+        every = HierarchicalGenerator(banks(dataset, args.set, False)["all"], interp, default_style_model())
+        plans = [(style, every, style) for style in per_style]
+    else:
+        plans = [(style, HierarchicalGenerator(bank, interp), None) for style, bank in per_style.items()]
     motions, planned = [], []
-    for style, bank in banks(dataset, args.set, bool(args.per_style)).items():
-        generator = HierarchicalGenerator(bank, interp)
+    for style, generator, restyled in plans:
+        bank = generator.bank
         for k in range(args.per_style or args.sequences):
             name = f"generated/{args.set}/{kind}/seed{args.seed}/{style}/{k}"  # unique across merged libraries
             if args.controller:
-                planned.append(dataclasses.replace(controller_sequence(generator, rng, frames, args.hold), name=name))
+                clip = controller_sequence(generator, rng, frames, args.hold, restyled)
+                planned.append(dataclasses.replace(clip, name=name))
                 continue
-            m = sequence(generator, rng, frames)
+            m = sequence(generator, rng, frames, restyled)
             m.provenance.update(source=name, style=None if style == "all" else style)
             motions.append(m)
         print(f"{style}: {len(bank)} windows, {args.per_style or args.sequences} sequences", flush=True)
