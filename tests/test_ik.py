@@ -43,6 +43,34 @@ def test_known_pose_is_recovered_exactly():
     np.testing.assert_allclose(solved[0, m.joint("left_knee_flex").qposadr[0]], 1.0, atol=1e-9)
 
 
+def test_euler_branches_are_chosen_for_least_clipping_and_travel_over_the_sequence():
+    from hsn_sim.sim.ik import _least_travel
+
+    angles = np.array([[[0.0]] * 6, [[3.0]] * 6])  # (branches, T, 1): the same rotation, a half turn apart
+    brief = np.array([[0, 0.1, 0, 0, 0, 0], [1, 0, 1, 1, 1, 1.0]])  # branch 0 clipped by 0.1 rad in one frame: clip it
+    np.testing.assert_array_equal(_least_travel(angles, brief, None), [0, 0, 0, 0, 0, 0])
+    lasting = np.array([[0, 0, 5, 5, 5, 5], [4, 4, 0, 0, 0, 0.0]])  # 20 or 8 rad of clipping against 3 of travel: one switch
+    np.testing.assert_array_equal(_least_travel(angles, lasting, None), [0, 0, 1, 1, 1, 1])
+    np.testing.assert_array_equal(_least_travel(angles, np.zeros((2, 6)), np.array([3.0])), [1] * 6)  # continues
+
+
+def test_a_shoulder_just_past_its_twist_limit_is_clipped_not_flipped():
+    """Per frame, the other Euler solution (flex + pi, pi - abduction, twist + pi) fits the ranges where the
+    twist passes its limit: taking it there turned the arm by half a turn and back within two frames."""
+    ik = Retargeter()
+    m = ik.humanoid.model
+    flex, abd, rot = (m.joint(f"right_shoulder_{k}").qposadr[0] for k in ("flex", "abd", "rot"))
+    q = np.repeat(m.qpos0[None], 7, axis=0)
+    q[:, flex], q[:, abd] = -0.37, 0.3
+    q[:, m.joint("right_elbow_flex").qposadr[0]] = 1.0  # a bent elbow: the twist is seen
+    q[:, rot] = [-1.50, -1.55, -1.58, -1.62, -1.64, -1.58, -1.52]  # the range ends at -1.6
+    solved = ik.geometric(ik.joint_positions(q))
+    lowest = m.jnt_range[m.joint("right_shoulder_rot").id][0]
+    # within the 0.02 rad that the elbow axis's blend towards the least-twisted one (STRAIGHT_BLEND) costs
+    np.testing.assert_allclose(solved[:, [flex, abd]], q[:, [flex, abd]], atol=0.03)
+    np.testing.assert_allclose(solved[:, rot], np.maximum(q[:, rot], lowest), atol=0.03)
+
+
 def test_real_walk_residuals_limits_and_smoothness(walk):
     ik = Retargeter()
     result = ik.solve(walk.positions)

@@ -59,8 +59,9 @@ class ReferenceBuffer:
         """Whether the buffer ends holding a pose (its last two frames equal): a plan then starts from rest."""
         return bool(np.array_equal(self.positions[-1], self.positions[-2]))
 
-    def _make_clip(self, positions: np.ndarray) -> Clip:
-        ref = ReferenceTrajectory.from_motion(Motion(positions, CONTROL_HZ), self.retargeter, refine=self.refine_ik)
+    def _make_clip(self, positions: np.ndarray, previous: np.ndarray | None = None) -> Clip:
+        motion = Motion(positions, CONTROL_HZ)
+        ref = ReferenceTrajectory.from_motion(motion, self.retargeter, refine=self.refine_ik, previous=previous)
         return make_clip(ref, "controller", self.humanoid)
 
     def _set_clip(self, clip: Clip, dropped: int = 0) -> None:
@@ -69,9 +70,11 @@ class ReferenceBuffer:
             self.target.set_reference(clip, dropped)
 
     def append(self, new_positions: np.ndarray) -> None:
-        """Extend the reference: IK over the last two buffered frames and the new ones, keeping the old frames' solution."""
-        ext = self._make_clip(np.concatenate([self.positions[-IK_CONTEXT:], new_positions]))
+        """Extend the reference: IK over the last two buffered frames and the new ones, keeping the old frames' solution
+        (and continuing from the solution before them)."""
         old = self.clip
+        previous = old.qpos[-IK_CONTEXT - 1] if len(old) > IK_CONTEXT else None
+        ext = self._make_clip(np.concatenate([self.positions[-IK_CONTEXT:], new_positions]), previous)
         self.positions = np.concatenate([self.positions, new_positions])
         fields = {f: np.concatenate([getattr(old, f), getattr(ext, f)[IK_CONTEXT:]]) for f in CLIP_FIELDS}
         self._set_clip(Clip(name=old.name, **fields, fps=old.fps))

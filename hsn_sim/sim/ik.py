@@ -12,8 +12,9 @@ frames per second):
   foot is near level, turning with the knee's axis as the foot approaches vertical;
 - spine, neck, clavicles: the least rotation that points the bone at its child;
 - each body's rotation relative to its actual (already limited) parent is split into its
-  hinges' angles (see :meth:`Retargeter._hinge_angles`: no 2 pi jumps, the Euler solution
-  that fits the joint ranges) and clipped to the joint ranges.
+  hinges' angles (see :meth:`Retargeter._hinge_angles`: no 2 pi jumps; of the two Euler
+  solutions, the sequence that fits the joint ranges with the least joint travel, so that a
+  shoulder does not flip between them from frame to frame) and clipped to the joint ranges.
 
 Where a limit clips a pose, the residual grows; :meth:`Retargeter.solve` then refines those
 frames with mink (a QP-based differential IK that respects the joint limits), warm-started from
@@ -47,6 +48,24 @@ def _frame_from(u: np.ndarray, v: np.ndarray, a: np.ndarray, b: np.ndarray) -> n
     local = np.stack([u, v, np.cross(u, v)], axis=-1)  # (3, 3)
     world = np.stack([a, b, np.cross(a, b)], axis=-1)  # (T, 3, 3)
     return world @ local.T
+
+
+def _least_travel(angles: np.ndarray, violation: np.ndarray, previous: np.ndarray | None) -> np.ndarray:
+    """(T,) branch per frame (Viterbi over the branches): angles (B, T, n), clipping (B, T) rad;
+    the summed clipping and L1 joint travel between frames (and from ``previous`` (n,)) is least."""
+    B, T = violation.shape
+    travel = np.abs(angles[:, None, 1:] - angles[None, :, :-1]).sum(axis=-1)  # (now, before, T - 1)
+    cost = violation[:, 0] + (0.0 if previous is None else np.abs(angles[:, 0] - previous).sum(axis=-1))
+    back = np.zeros((T, B), dtype=int)
+    for t in range(1, T):
+        total = cost[None, :] + travel[:, :, t - 1]
+        back[t] = total.argmin(axis=1)
+        cost = total.min(axis=1) + violation[:, t]
+    path = np.empty(T, dtype=int)
+    path[-1] = int(cost.argmin())
+    for t in range(T - 1, 0, -1):
+        path[t - 1] = back[t, path[t]]
+    return path
 
 
 @dataclass
@@ -100,8 +119,9 @@ class Retargeter:
                 letters += pad
         return letters, np.array(signs)
 
-    def geometric(self, positions: np.ndarray) -> np.ndarray:
-        """(T, nq) generalized coordinates for canonical joint positions (T, 21, 3)."""
+    def geometric(self, positions: np.ndarray, previous: np.ndarray | None = None) -> np.ndarray:
+        """(T, nq) generalized coordinates for canonical joint positions (T, 21, 3); ``previous`` (nq,):
+        the solution of the frame before, which the Euler joints continue from."""
         h, sk = self.humanoid, self.humanoid.skeleton
         T = positions.shape[0]
         qpos = np.zeros((T, h.nq))
@@ -158,7 +178,8 @@ class Retargeter:
                 (c,) = sk.children[j]
                 desired = _min_rotation(parent @ _unit(sk.offsets[c]), _unit(positions[:, c] - positions[:, j])) @ parent
             local = np.swapaxes(parent, 1, 2) @ desired
-            angles = self._hinge_angles(local, j, hinges)
+            before = None if previous is None else previous[[hinge.qpos for hinge in hinges]]
+            angles = self._hinge_angles(local, j, hinges, before)
             actual = np.broadcast_to(np.eye(3), (T, 3, 3)).copy()
             for k, hinge in enumerate(hinges):
                 qpos[:, hinge.qpos] = angles[:, k]
@@ -166,14 +187,18 @@ class Retargeter:
             world[j] = parent @ actual
         return qpos
 
-    def _hinge_angles(self, local: np.ndarray, j: int, hinges) -> np.ndarray:
+    def _hinge_angles(self, local: np.ndarray, j: int, hinges, previous: np.ndarray | None = None) -> np.ndarray:
         """(T, n) hinge angles, within the joint ranges, that best reproduce local rotations (T, 3, 3).
 
-        Three hinges are Euler angles, which have two solutions, (a, b, c) and
-        (a + pi, pi - b, c + pi): the one that needs less clipping is taken, so that a pose past
-        the middle hinge's quarter turn (an arm raised sideways above the shoulder) is not
-        turned inside out. Every angle is expressed within pi of its range's centre, so the
-        same rotation always gives the same angle (no 2 pi jumps), then clipped to the range.
+        Every angle is expressed within pi of its range's centre, so the same rotation always gives
+        the same angle (no 2 pi jumps), then clipped to the range. Three hinges are Euler angles,
+        which have two solutions, (a, b, c) and (a + pi, pi - b, c + pi): a pose past the middle
+        hinge's quarter turn (an arm raised sideways above the shoulder) fits the ranges only in
+        the second. Where both nearly fit, taking in each frame the one that needs less clipping
+        flipped a shoulder by pi and back from one frame to the next (the reference's arm whipped
+        round at tens of m/s); the branches are chosen over the whole sequence instead, by
+        :func:`_least_travel`: the clipping (rad) plus the joint travel between frames (rad) is
+        least, starting from ``previous`` (these hinges' angles just before, when given).
         """
         letters, signs = self._euler[j]
         n = len(hinges)
@@ -184,18 +209,13 @@ class Retargeter:
         branches = [euler]
         if n == 3:
             branches.append(np.stack([euler[:, 0] + np.pi, np.pi - euler[:, 1], euler[:, 2] + np.pi], axis=1))
-        best, best_violation = None, None
-        for branch in branches:
-            angles = branch[:, :n] * signs
-            angles = centre + (angles - centre + np.pi) % (2 * np.pi) - np.pi
-            violation = np.sum(np.maximum(lo - angles, 0) + np.maximum(angles - hi, 0), axis=1)
-            if best is None:
-                best, best_violation = angles, violation
-            else:
-                better = violation < best_violation - 1e-9
-                best = np.where(better[:, None], angles, best)
-                best_violation = np.minimum(violation, best_violation)
-        return np.clip(best, lo, hi)
+        wrapped = [centre + (b[:, :n] * signs - centre + np.pi) % (2 * np.pi) - np.pi for b in branches]
+        clipped = np.stack([np.clip(a, lo, hi) for a in wrapped])  # (branches, T, n)
+        if n < 3:
+            return clipped[0]
+        violation = np.abs(np.stack(wrapped) - clipped).sum(axis=-1)  # (branches, T)
+        path = _least_travel(clipped, violation, previous)
+        return clipped[path, np.arange(len(path))]
 
     def joint_positions(self, qpos: np.ndarray) -> np.ndarray:
         """(T, 21, 3) joint centres of the humanoid at each configuration (MuJoCo forward kinematics)."""
@@ -207,8 +227,10 @@ class Retargeter:
             out[t] = d.site_xpos[sites]
         return out
 
-    def solve(self, positions: np.ndarray, refine: bool = True, tolerance: float = REFINE_TOLERANCE) -> IKResult:
-        qpos = self.geometric(positions)
+    def solve(
+        self, positions: np.ndarray, refine: bool = True, tolerance: float = REFINE_TOLERANCE, previous: np.ndarray | None = None
+    ) -> IKResult:
+        qpos = self.geometric(positions, previous)
         residuals = np.linalg.norm(self.joint_positions(qpos) - positions, axis=-1)
         bad = np.flatnonzero(residuals.max(axis=1) > tolerance) if refine else np.array([], int)
         if len(bad):

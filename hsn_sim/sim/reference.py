@@ -89,9 +89,12 @@ class ReferenceTrajectory:
         )
 
     @classmethod
-    def from_motion(cls, motion: Motion, retargeter: Retargeter | None = None, refine: bool = True) -> ReferenceTrajectory:
+    def from_motion(
+        cls, motion: Motion, retargeter: Retargeter | None = None, refine: bool = True, previous: np.ndarray | None = None
+    ) -> ReferenceTrajectory:
+        """``previous``: the generalized coordinates of the frame before ``motion`` (see :meth:`Retargeter.geometric`)."""
         retargeter = retargeter or Retargeter()
-        result = retargeter.solve(motion.positions, refine=refine)
+        result = retargeter.solve(motion.positions, refine=refine, previous=previous)
         prov = dict(motion.provenance, refined_frames=result.refined_frames)
         return cls.from_qpos(result.qpos, motion.fps, motion.contacts, result.residuals, prov, retargeter.humanoid)
 
