@@ -37,6 +37,9 @@ FOOT_LEVEL, FOOT_STEEP = 0.9, 0.5  # cosines of the foot pitch: below FOOT_LEVEL
 STRAIGHT_BLEND = 0.02
 HYPEREXTENSION_BEND = 0.15  # sin of a bend that a knee or elbow can only reach by flexing  # sin of the bend below which a limb's hinge axis follows its least-twisted place
 REFINE_TOLERANCE = 0.01  # m: frames with a larger joint residual are refined numerically
+# Bumped when the same positions retarget differently, so that libraries built and cached by name are rebuilt
+# (2: Euler branches chosen over the sequence instead of frame by frame)
+RETARGET_VERSION = 2
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
