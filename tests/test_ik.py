@@ -71,6 +71,20 @@ def test_a_shoulder_just_past_its_twist_limit_is_clipped_not_flipped():
     np.testing.assert_allclose(solved[:, rot], np.maximum(q[:, rot], lowest), atol=0.03)
 
 
+def test_a_twist_asked_past_its_range_stays_at_the_end_it_reached():
+    from hsn_sim.sim.ik import _least_clipped_turns
+
+    asked = np.array([1.5, 1.8, 2.2, 2.8, 3.4, 3.0, 2.0, 1.5])  # a twist whose range ends at 1.9
+    wrapped = 0.15 + (asked - 0.15 + np.pi) % (2 * np.pi) - np.pi  # within pi of the range's centre: 3.4 -> -2.88
+    lo, hi = np.array([-1.6]), np.array([1.9])
+    np.testing.assert_allclose(_least_clipped_turns(wrapped[:, None], lo, hi, None)[:, 0], np.minimum(asked, 1.9))
+    # asked on round to 5.0 = -1.28 + 2 pi, inside the range from the other end: one jump, where it clips least
+    # (at 3.4: 1.28 from the other end against 1.5 from this one)
+    far = np.r_[asked[:5], [4.4, 5.0, 5.0, 5.0, 5.0]]
+    out = _least_clipped_turns((0.15 + (far - 0.15 + np.pi) % (2 * np.pi) - np.pi)[:, None], lo, hi, None)[:, 0]
+    np.testing.assert_allclose(out, [1.5, 1.8, 1.9, 1.9, -1.6, -1.6] + [5.0 - 2 * np.pi] * 4)
+
+
 def test_real_walk_residuals_limits_and_smoothness(walk):
     ik = Retargeter()
     result = ik.solve(walk.positions)

@@ -38,7 +38,7 @@ STRAIGHT_BLEND = 0.02
 HYPEREXTENSION_BEND = 0.15  # sin of a bend that a knee or elbow can only reach by flexing  # sin of the bend below which a limb's hinge axis follows its least-twisted place
 REFINE_TOLERANCE = 0.01  # m: frames with a larger joint residual are refined numerically
 # Bumped when the same positions retarget differently, so that libraries built and cached by name are rebuilt
-# (2: Euler branches chosen over the sequence instead of frame by frame)
+# (2: Euler branches and whole turns chosen over the sequence instead of frame by frame)
 RETARGET_VERSION = 2
 
 
@@ -53,22 +53,49 @@ def _frame_from(u: np.ndarray, v: np.ndarray, a: np.ndarray, b: np.ndarray) -> n
     return world @ local.T
 
 
+def _viterbi(cost0: np.ndarray, step: np.ndarray, violation: np.ndarray) -> list[int]:
+    """The least-cost path over S states: ``cost0`` (S,) at frame 0, ``step`` (T - 1, S now, S before) between
+    frames, ``violation`` (T, S) at each. Plain Python on lists: the loops are short and numpy's call
+    overhead per frame would be most of the time."""
+    cost, steps, extra = cost0.tolist(), step.tolist(), violation.tolist()
+    states = range(len(cost))
+    back = []
+    for t in range(1, len(extra)):
+        choice = [min(states, key=lambda j, row=row: cost[j] + row[j]) for row in steps[t - 1]]
+        cost = [cost[j] + steps[t - 1][i][j] + extra[t][i] for i, j in enumerate(choice)]
+        back.append(choice)
+    path = [min(states, key=cost.__getitem__)]
+    for choice in reversed(back):
+        path.append(choice[path[-1]])
+    return path[::-1]
+
+
 def _least_travel(angles: np.ndarray, violation: np.ndarray, previous: np.ndarray | None) -> np.ndarray:
-    """(T,) branch per frame (Viterbi over the branches): angles (B, T, n), clipping (B, T) rad;
-    the summed clipping and L1 joint travel between frames (and from ``previous`` (n,)) is least."""
-    B, T = violation.shape
+    """(T,) branch per frame: angles (B, T, n), clipping (B, T) rad; the summed clipping and L1 joint
+    travel between frames (and from ``previous`` (n,)) is least."""
     travel = np.abs(angles[:, None, 1:] - angles[None, :, :-1]).sum(axis=-1)  # (now, before, T - 1)
-    cost = violation[:, 0] + (0.0 if previous is None else np.abs(angles[:, 0] - previous).sum(axis=-1))
-    back = np.zeros((T, B), dtype=int)
-    for t in range(1, T):
-        total = cost[None, :] + travel[:, :, t - 1]
-        back[t] = total.argmin(axis=1)
-        cost = total.min(axis=1) + violation[:, t]
-    path = np.empty(T, dtype=int)
-    path[-1] = int(cost.argmin())
-    for t in range(T - 1, 0, -1):
-        path[t - 1] = back[t, path[t]]
-    return path
+    start = violation[:, 0] + (0.0 if previous is None else np.abs(angles[:, 0] - previous).sum(axis=-1))
+    return np.array(_viterbi(start, travel.transpose(2, 0, 1), violation.T))
+
+
+TURNS = np.array([0.0, -2 * np.pi, 2 * np.pi])  # whole turns an angle may be moved by (none first: ties keep it)
+
+
+def _least_clipped_turns(angles: np.ndarray, lo: np.ndarray, hi: np.ndarray, previous: np.ndarray | None) -> np.ndarray:
+    """(T, n) angles clipped to [lo, hi] after each hinge's angle (T, n) is moved by the whole turns
+    (:data:`TURNS`) whose clipping plus travel between frames (and from ``previous``) is least, hinge by hinge."""
+    out = np.clip(angles, lo, hi)
+    candidates = angles[:, :, None] + TURNS  # (T, n, 3)
+    clipped = np.clip(candidates, lo[None, :, None], hi[None, :, None])
+    violation = np.abs(candidates - clipped)
+    for i in range(angles.shape[1]):
+        if not violation[:, i, 0].any() and (previous is None or abs(out[0, i] - previous[i]) < np.pi / 2):
+            continue  # within the range throughout: nothing to choose
+        c = clipped[:, i]  # (T, 3)
+        start = violation[0, i] + (0.0 if previous is None else np.abs(c[0] - previous[i]))
+        path = _viterbi(start, np.abs(c[1:, :, None] - c[:-1, None, :]), violation[:, i])
+        out[:, i] = c[np.arange(len(c)), path]
+    return out
 
 
 @dataclass
@@ -201,7 +228,10 @@ class Retargeter:
         flipped a shoulder by pi and back from one frame to the next (the reference's arm whipped
         round at tens of m/s); the branches are chosen over the whole sequence instead, by
         :func:`_least_travel`: the clipping (rad) plus the joint travel between frames (rad) is
-        least, starting from ``previous`` (these hinges' angles just before, when given).
+        least, starting from ``previous`` (these hinges' angles just before, when given). Likewise
+        a twist asked past its range's end was wrapped to the other end (a jump of 3.5 rad at a
+        shoulder); :func:`_least_clipped_turns` keeps it at the end it reached instead, for as long
+        as that clips less than the jump costs.
         """
         letters, signs = self._euler[j]
         n = len(hinges)
@@ -217,8 +247,11 @@ class Retargeter:
         if n < 3:
             return clipped[0]
         violation = np.abs(np.stack(wrapped) - clipped).sum(axis=-1)  # (branches, T)
+        continues = previous is None or np.abs(clipped[0, 0] - previous).max() < np.pi / 2
+        if not violation[0].any() and continues:  # the first solution fits throughout (most motion): no choice to make
+            return clipped[0]
         path = _least_travel(clipped, violation, previous)
-        return clipped[path, np.arange(len(path))]
+        return _least_clipped_turns(np.stack(wrapped)[path, np.arange(len(path))], lo, hi, previous)
 
     def joint_positions(self, qpos: np.ndarray) -> np.ndarray:
         """(T, 21, 3) joint centres of the humanoid at each configuration (MuJoCo forward kinematics)."""
