@@ -18,7 +18,7 @@ held-out gaps of 40 frames; every random choice is seeded (--seed, default 0).
   real data; and, from the evaluations already in docs/, Fig. 4b, Fig. 6b, full-sequence diversity
   and the imitation demonstration.
 
-Usage: python scripts/report.py [--baselines DIR] [--style-fractions DIR] [--pairs 200] [--out docs]
+Usage: python scripts/report.py [--baselines DIR] [--style-model FILE] [--style-fractions DIR] [--pairs 200] [--out docs]
 (--style-fractions: a folder with style_10/, style_30/, style_50/ model.pt of ours for Fig. 4a; a
 baseline's fraction model that is not found keeps the figure of the earlier report.json, so that
 the baselines need not be retrained when only ours changes; --only fig4a and --no-fig4a run Fig. 4a
@@ -91,7 +91,7 @@ def short_range(args, ds: Dataset, report: dict, fig4a_part: bool = True, tables
     rng = np.random.default_rng(args.seed)
     b = Path(args.baselines)
     models = {
-        "ours": StyleModel.load(policies_dir() / "style" / "model.pt"),
+        "ours": StyleModel.load(args.style_model or policies_dir() / "style" / "model.pt"),
         "deepsyn": DeepSyn.load(b / "deepsyn" / "model.pt"),
         "quaternet": QuaterNet.load(b / "quaternet" / "model.pt"),
     }
@@ -231,6 +231,7 @@ def plot_fig4a(fig4a: dict, out: Path) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--baselines", default=str(policies_dir() / "baselines"))
+    parser.add_argument("--style-model", help="ours at 100 % of D_T (default: policies/style/model.pt)")
     parser.add_argument("--style-fractions", help="folder with style_10/, style_30/, style_50/ model.pt (ours at fractions)")
     parser.add_argument("--pairs", type=int, default=200, help="content/style pairs per split for the short-range tables")
     parser.add_argument("--diversity-contents", type=int, default=20)

@@ -56,7 +56,7 @@ def test_every_loss_term_is_a_finite_scalar(windows):
     pair = style_pairs(clips[:8], torch.Generator().manual_seed(0))
     assert np.all(clips[:8][pair.numpy()] != clips[:8])  # style sources come from other clips
     terms = model.losses(x, pair, foot_weight=0.3)
-    assert set(terms) == {"rec", "cst", "rte", "trn", "foot", "ms", "total"}
+    assert set(terms) == {"rec", "cst", "rte", "trn", "foot", "ms", "sr", "total"}
     for name, value in terms.items():
         assert value.shape == (), name
         assert torch.isfinite(value), name
@@ -66,6 +66,7 @@ def test_every_loss_term_is_a_finite_scalar(windows):
     assert model.losses(x, pair, transfer_loss=False)["trn"] == 0
     assert model.losses(x, pair)["foot"] == 0  # the paper's objective by default
     assert terms["ms"] == 0  # no mode-seeking term by default
+    assert terms["sr"] == 0  # nor a style regression
 
 
 def test_mode_seeking_is_code_distance_over_output_distance():
@@ -119,6 +120,71 @@ def test_mode_seeking_term_compares_two_transfers_of_the_same_contents(windows):
     torch.testing.assert_close(terms["ms"].detach(), expected)
     plain = model.losses(x, pair, generator=torch.Generator().manual_seed(1))
     torch.testing.assert_close(terms["total"], plain["total"] + 0.7 * terms["ms"])
+
+
+def test_root_relative_positions_follow_the_bones_with_canonical_lengths(windows):
+    from hsn_sim.skeleton import canonical
+
+    feats, _ = windows
+    model = tiny_model(feats)
+    sk = canonical()
+    up = {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12}  # spine, neck, head and arms point up, the legs down
+    raw = np.zeros((2, 21, 3))
+    for j in range(1, 21):  # every raw bone twice its canonical length, the whole body 0.9 m up and 0.3 m aside
+        raw[:, j] = raw[:, sk.parents[j]] + [0.0, 0.0, (2.0 if j in up else -2.0) * sk.bone_lengths[j]]
+    raw += [0.3, -0.2, 0.9]
+    local = raw - [0.3, -0.2, 0.0]  # the features' local positions: the root's ground position taken off
+    f = np.concatenate([local.reshape(2, 63), np.zeros((2, 2))], 1)
+    out = model.root_relative_positions(model.normalize(torch.as_tensor(f[None], dtype=torch.float32)))
+    assert out.shape == (1, 2, 21, 3)
+    # by hand: spine 0.11 above the root, chest 0.11 + 0.15, neck + 0.21, head + 0.12; a knee 0.103 + 0.416 below
+    for j, z in ((0, 0.0), (1, 0.11), (2, 0.26), (3, 0.47), (4, 0.59), (14, -0.519), (15, -0.938), (20, -1.09)):
+        np.testing.assert_allclose(out[0, :, j].numpy(), [[0.0, 0.0, z]] * 2, atol=2e-3)
+    torch.testing.assert_close(
+        model.mode_seeking_view(model.normalize(torch.as_tensor(f[None], dtype=torch.float32)), "positions"), out / 0.1
+    )
+    with pytest.raises(ValueError, match="mode_seeking_space 'joints'"):
+        model.mode_seeking_view(out, "joints")
+
+
+def test_judged_style_reads_the_encoder_without_training_it(windows):
+    feats, _ = windows
+    model = tiny_model(feats)
+    x = model.normalize(torch.as_tensor(feats[:3])).requires_grad_(True)
+    code = model.judged_style(x)
+    torch.testing.assert_close(code, model.net.style(x).mean(1))
+    code.sum().backward()
+    assert x.grad is not None and x.grad.abs().sum() > 0  # the output is moved
+    assert all(p.grad is None for p in model.net.style_encoder.parameters())  # the encoder is not
+
+
+def test_style_regression_and_mode_seeking_spaces_in_the_losses(windows):
+    from hsn_sim.generator.style import mode_seeking
+
+    feats, clips = windows
+    model = tiny_model(feats)
+    x = model.normalize(torch.as_tensor(feats[:8]))
+    pair = style_pairs(clips[:8], torch.Generator().manual_seed(0))
+    plain = model.losses(x, pair, generator=torch.Generator().manual_seed(1))
+    with torch.no_grad():
+        h_c, h_s = model.encode(x)
+        out, out_2 = model.net.decode(h_c, h_s[pair]), model.net.decode(h_c, h_s[pair.roll(1)])
+    for space in ("positions", "style"):
+        terms = model.losses(
+            x, pair, generator=torch.Generator().manual_seed(1), mode_seeking_weight=0.3, mode_seeking_space=space
+        )
+        expected = mode_seeking(
+            model.mode_seeking_view(out, space),
+            model.mode_seeking_view(out_2, space),
+            h_s[pair].mean(1),
+            h_s[pair.roll(1)].mean(1),
+        )
+        torch.testing.assert_close(terms["ms"].detach(), expected)
+        torch.testing.assert_close(terms["total"], plain["total"] + 0.3 * terms["ms"])
+    terms = model.losses(x, pair, generator=torch.Generator().manual_seed(1), style_regression_weight=2.0)
+    expected = (model.net.style(out).mean(1) - h_s[pair].mean(1)).abs().mean()
+    torch.testing.assert_close(terms["sr"].detach(), expected)
+    torch.testing.assert_close(terms["total"], plain["total"] + 2.0 * terms["sr"])
 
 
 def test_tiny_model_overfits_eight_windows(windows):

@@ -26,6 +26,8 @@ def cmd_train_style(args) -> int:
         foot_weight=args.foot_weight,
         mode_seeking_weight=args.mode_seeking_weight,
         mode_seeking_bound=args.mode_seeking_bound,
+        mode_seeking_space=args.mode_seeking_space,
+        style_regression_weight=args.style_regression_weight,
         snapshot_every=args.snapshot_every,
         content_adversary=args.content_adversary,
         style_adversary=args.style_adversary,
@@ -241,6 +243,19 @@ def add_parsers(sub, train, evaluate) -> None:
         type=float,
         default=None,
         help="clip L_ms's ratio of output to style-code distance at this value, where its pull stops (default: not clipped)",
+    )
+    p.add_argument(
+        "--mode-seeking-space",
+        choices=["features", "positions", "style"],
+        default="features",
+        help="what L_ms compares of the two outputs: normalised features (default), root-relative joint positions "
+        "(tenths of a metre) or the outputs' mean style codes read by the fixed style encoder",
+    )
+    p.add_argument(
+        "--style-regression-weight",
+        type=float,
+        default=0.0,
+        help="weight of L_sr: the transfer output's mean style code (fixed style encoder) against its source's (0: none)",
     )
     p.add_argument("--learning-rate", type=float, default=5e-4)
     p.add_argument("--lr-decay", type=float, default=0.97, help="learning rate factor per epoch")

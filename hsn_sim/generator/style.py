@@ -57,7 +57,10 @@ reconstruction and of the transfer output at the frames where m's sole points ar
 0 by default and for the shipped model) + w L_ms, the mode-seeking term of Mao et al. 2019
 (:func:`mode_seeking`) between two transfers of the same contents in two styles: with the
 label-conditioned discriminator of the critics every exemplar of a style label gave nearly the
-same output.
+same output; the two outputs compared as normalised features, as root-relative joint positions or as
+their own style codes (``mode_seeking_space``); and (ours, ``style_regression_weight``, 0 by default)
++ w L_sr, MUNIT's style reconstruction (Huang et al. 2018): the transfer output's mean style code, read
+by the style encoder held fixed, against its style source's.
 
 Diversity at generation time comes from the style source: ``transfer(content, style)`` keeps the
 content's actions and route and takes the style of another clip; ``seed`` picks the style window
@@ -78,6 +81,7 @@ from hsn_sim.generator.features import N_FEATURES, N_ROUTE, Normalizer, features
 from hsn_sim.motion import Motion, contacts_of_soles, rotation_z, sole_points
 from hsn_sim.paths import policies_dir
 from hsn_sim.retarget import fit_skeleton
+from hsn_sim.skeleton import canonical
 
 MODEL_VERSION = 6  # 6: transfer() may move its output to the content's ground height (ground_output)
 # 5: the pooled style code may also modulate the decoder's layers (style_modulation), and
@@ -93,6 +97,10 @@ OLDER_CONFIGS = {3: VERSION_3_CONFIG, 4: VERSION_4_CONFIG}
 WINDOW = 120
 
 MIN_TRANSFER_FRAMES = 2  # the encoders' normalisation needs two frames
+# L_ms's output distance: "features" (normalised, every channel by the inverse of its spread over D_T),
+# root-relative joint "positions" or the outputs' mean "style" codes (StyleModel.mode_seeking_view)
+MODE_SEEKING_SPACES = ("features", "positions", "style")
+POSITION_UNIT = 0.1  # m: root-relative positions in L_ms in tenths of a metre, about one feature channel's spread
 
 
 @dataclass(frozen=True)
@@ -340,13 +348,20 @@ class StyleModel(FeatureCodec):
         tensors: dict | None = None,
         mode_seeking_weight: float = 0.0,
         mode_seeking_bound: float | None = None,
+        mode_seeking_space: str = "features",
+        style_regression_weight: float = 0.0,
     ) -> dict:
         """Every loss term for a batch x (B, T, 65, normalised); ``pair[b]`` is the style source of b for L_trn.
         ``foot_weight``: weight of L_foot, the foot sliding of the reconstruction and of the transfer
         output where x's feet are planted (ours; 0: the paper's objective). ``mode_seeking_weight``:
         weight of L_ms (:func:`mode_seeking`, ours; 0: none) between the transfer output and a second
         transfer of the same content in the style of ``pair`` rolled by one, its ratio clipped at
-        ``mode_seeking_bound`` (None: not clipped). A dict given as ``tensors``
+        ``mode_seeking_bound`` (None: not clipped), the outputs compared in ``mode_seeking_space``
+        (:meth:`mode_seeking_view`). ``style_regression_weight``: weight of L_sr (ours; 0: none), the
+        mean absolute difference between the transfer output's mean style code, read by the style encoder
+        as a fixed judge (:meth:`judged_style`), and its style source's, detached (MUNIT's style
+        reconstruction, Huang et al. 2018): each exemplar's code, not only its label, must come out in
+        the output. A dict given as ``tensors``
         receives the codes "content" and "style" of x and, with L_trn, the transfer output "transfer"
         (for the training-only critics of :mod:`hsn_sim.generator.style_critics`)."""
         h_c, h_s = self.encode(x)
@@ -377,9 +392,18 @@ class StyleModel(FeatureCodec):
             if mode_seeking_weight > 0:  # the same contents in a second set of styles: item b-1's style source
                 second = pair.roll(1)
                 out_2 = self.net.decode(h_c, h_s[second])
-                terms["ms"] = mode_seeking(out, out_2, h_s[pair].mean(1), h_s[second].mean(1), bound=mode_seeking_bound)
+                terms["ms"] = mode_seeking(
+                    self.mode_seeking_view(out, mode_seeking_space),
+                    self.mode_seeking_view(out_2, mode_seeking_space),
+                    h_s[pair].mean(1),
+                    h_s[second].mean(1),
+                    bound=mode_seeking_bound,
+                )
+            terms["sr"] = torch.zeros(())
+            if style_regression_weight > 0:
+                terms["sr"] = (self.judged_style(out) - h_s_other.mean(1).detach()).abs().mean()
         else:
-            terms["trn"] = terms["ms"] = torch.zeros(())
+            terms["trn"] = terms["ms"] = terms["sr"] = torch.zeros(())
         terms["total"] = (
             terms["rec"]
             + 0.01 * terms["cst"]
@@ -387,8 +411,50 @@ class StyleModel(FeatureCodec):
             + terms["trn"]
             + foot_weight * terms["foot"]
             + mode_seeking_weight * terms["ms"]
+            + style_regression_weight * terms["sr"]
         )
         return terms
+
+    def root_relative_positions(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, T, 21, 3) joint positions relative to the root joint (m) of normalised features x (B, T, 65), on the
+        canonical skeleton: from the root, each bone along its direction in x with its canonical length,
+        about what ``transfer`` shows of an output (its fit_skeleton keeps the bones' directions and
+        rescales the root's height by the legs' length). So neither the root's height and path nor the raw
+        output's bone lengths count: the root-relative coordinates that the diversity protocol reads."""
+        local = self.denormalize(x)[..., :63].reshape(x.shape[:-1] + (21, 3))
+        skeleton = canonical()
+        lengths = torch.as_tensor(skeleton.bone_lengths, dtype=x.dtype)
+        joints = [torch.zeros_like(local[..., 0, :])]
+        for j in range(1, local.shape[-2]):
+            parent = int(skeleton.parents[j])  # parents come before their children
+            bone = local[..., j, :] - local[..., parent, :]
+            direction = bone / bone.norm(dim=-1, keepdim=True).clamp(min=1e-6)
+            joints.append(joints[parent] + lengths[j] * direction)
+        return torch.stack(joints, -2)
+
+    def judged_style(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, C_sty) the clip's mean style code of normalised features x (B, T, 65), read by the style encoder
+        with its weights held fixed: a term on it moves x (the decoder's output), not the encoder, so that
+        it cannot be met by the encoder drawing its codes together."""
+        encoder = self.net.style_encoder
+        fixed = {name: p.detach() for name, p in encoder.named_parameters()}
+        return torch.func.functional_call(encoder, fixed, (x.transpose(1, 2),)).mean(-1)
+
+    def mode_seeking_view(self, out: torch.Tensor, space: str) -> torch.Tensor:
+        """What L_ms compares of an output (normalised features, B, T, 65), by ``space`` (MODE_SEEKING_SPACES):
+        "features" the normalised features themselves (version 6's candidate); "positions" the root-relative
+        joint positions on the canonical skeleton (:meth:`root_relative_positions`) in units of POSITION_UNIT
+        (each joint weighted by how far it moves, as the diversity protocol weights it, not by the inverse
+        of its spread over D_T; neither a whole-body vertical shift nor a raw output's larger skeleton
+        counts); "style" the output's mean style code (:meth:`judged_style`), whose distance is then of the same
+        kind as the style sources' codes' distance (a ratio of 1: the outputs' styles differ as the sources' do)."""
+        if space == "features":
+            return out
+        if space == "positions":
+            return self.root_relative_positions(out) / POSITION_UNIT
+        if space == "style":
+            return self.judged_style(out)
+        raise ValueError(f"mode_seeking_space {space!r}: choose one of {list(MODE_SEEKING_SPACES)}")
 
     # --- motions ---
     @torch.no_grad()
@@ -470,7 +536,7 @@ def mode_seeking(
     bound: float | None = None,
 ) -> torch.Tensor:
     """The mode-seeking term of Mao et al. 2019 (MSGAN), L_ms = 1 / (r + eps), r = d_out / d_code: d_out the
-    mean absolute difference between two batches of outputs of the same contents (B, T, C), d_code that
+    mean absolute difference between two batches of outputs of the same contents (B, ...), d_code that
     between the style codes (B, C_sty) they were made with. Minimising it asks the outputs to differ as
     much as their style codes do, so that a label-conditioned critic cannot collapse every exemplar of a
     style label to one motion. The codes are the encoder's (in MSGAN they are drawn noise): their distance

@@ -30,7 +30,7 @@ from torch import nn
 
 from hsn_sim.data.dataset import Dataset
 from hsn_sim.generator.features import Normalizer, window_features
-from hsn_sim.generator.style import WINDOW, StyleModel, StyleNetConfig, StyleTransferNet
+from hsn_sim.generator.style import MODE_SEEKING_SPACES, WINDOW, StyleModel, StyleNetConfig, StyleTransferNet
 from hsn_sim.generator.style_critics import UNLABELLED, CodeAdversary, StyleDiscriminator
 
 
@@ -48,6 +48,8 @@ class StyleTrainConfig:
     foot_weight: float = 0.0  # weight of L_foot (StyleModel.losses); 0: the paper's objective
     mode_seeking_weight: float = 0.0  # weight of L_ms (style.mode_seeking); 0: none
     mode_seeking_bound: float | None = None  # L_ms's ratio clipped here (None: not clipped)
+    mode_seeking_space: str = "features"  # what L_ms compares of two outputs (style.MODE_SEEKING_SPACES)
+    style_regression_weight: float = 0.0  # weight of L_sr, the output's style code against its source's (0: none)
     snapshot_every: int = 0  # also keep model.pt as epoch_<N>.pt every this many epochs (0: never)
     content_adversary: float = 0.0  # gradient-reversal weight of a style adversary on the content code (0: none)
     style_adversary: float = 0.0  # gradient-reversal weight of a content adversary on the mean style code (0: none)
@@ -138,6 +140,8 @@ def train_style(
 
     torch.set_num_threads(1)
     torch.use_deterministic_algorithms(True)
+    if config.mode_seeking_space not in MODE_SEEKING_SPACES:
+        raise ValueError(f"mode_seeking_space {config.mode_seeking_space!r}: choose one of {list(MODE_SEEKING_SPACES)}")
     run, config, net_config = open_run(config, resume, "style", net_config or StyleNetConfig(), StyleNetConfig)
     torch.manual_seed(config.seed)
     ds = Dataset.load(config.cache)
@@ -211,6 +215,8 @@ def train_style(
                 tensors=tensors,
                 mode_seeking_weight=config.mode_seeking_weight,
                 mode_seeking_bound=config.mode_seeking_bound,
+                mode_seeking_space=config.mode_seeking_space,
+                style_regression_weight=config.style_regression_weight,
             )
             critic_terms(terms, tensors, config, critics, discriminator, d_labels, idx, pair)
             optimizer.zero_grad()
@@ -258,6 +264,8 @@ def train_style(
             "foot_weight": config.foot_weight,
             "mode_seeking_weight": config.mode_seeking_weight,
             "mode_seeking_bound": config.mode_seeking_bound,
+            "mode_seeking_space": config.mode_seeking_space,
+            "style_regression_weight": config.style_regression_weight,
             "content_adversary": config.content_adversary,
             "style_adversary": config.style_adversary,
             "discriminator_weight": config.discriminator_weight,
