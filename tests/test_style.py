@@ -147,6 +147,26 @@ def test_root_relative_positions_follow_the_bones_with_canonical_lengths(windows
         model.mode_seeking_view(out, "joints")
 
 
+def test_posture_view_is_the_mean_and_spread_over_frames_of_the_positions(windows):
+    from hsn_sim.skeleton import canonical
+
+    feats, _ = windows
+    model = tiny_model(feats)
+    sk = canonical()
+    raw = np.zeros((2, 21, 3))
+    for j in range(1, 21):  # every bone up, three times its length
+        raw[:, j] = raw[:, sk.parents[j]] + [0.0, 0.0, 3.0 * sk.bone_lengths[j]]
+    raw[1, 1:] = raw[1, 1:] - raw[1, 1] + [0.5, 0.0, 0.0]  # frame 1: the spine bone along +x (0.5 m raw, 0.11 m fitted)
+    f = np.concatenate([raw.reshape(2, 63), np.zeros((2, 2))], 1)
+    view = model.mode_seeking_view(model.normalize(torch.as_tensor(f[None], dtype=torch.float32)), "posture")
+    assert view.shape == (1, 21, 3, 2)
+    # by hand, the spine joint in tenths of a metre: (0, 0, 1.1) and (1.1, 0, 0); mean (0.55, 0, 0.55),
+    # standard deviation over the two frames (n - 1 = 1) |1.1 - 0| / sqrt(2) = 0.778 in x and z
+    np.testing.assert_allclose(view[0, 1, :, 0].numpy(), [0.55, 0.0, 0.55], atol=2e-3)
+    np.testing.assert_allclose(view[0, 1, :, 1].numpy(), [0.778, 0.0, 0.778], atol=2e-3)
+    np.testing.assert_allclose(view[0, 0].numpy(), np.zeros((3, 2)), atol=1e-6)  # the root: always at the origin
+
+
 def test_judged_style_reads_the_encoder_without_training_it(windows):
     feats, _ = windows
     model = tiny_model(feats)

@@ -246,10 +246,11 @@ def add_parsers(sub, train, evaluate) -> None:
     )
     p.add_argument(
         "--mode-seeking-space",
-        choices=["features", "positions", "style"],
+        choices=["features", "positions", "posture", "style"],
         default="features",
         help="what L_ms compares of the two outputs: normalised features (default), root-relative joint positions "
-        "(tenths of a metre) or the outputs' mean style codes read by the fixed style encoder",
+        "(tenths of a metre), their mean and spread over the clip, or the outputs' mean style codes read by the fixed "
+        "style encoder",
     )
     p.add_argument(
         "--style-regression-weight",

@@ -98,8 +98,9 @@ WINDOW = 120
 
 MIN_TRANSFER_FRAMES = 2  # the encoders' normalisation needs two frames
 # L_ms's output distance: "features" (normalised, every channel by the inverse of its spread over D_T),
-# root-relative joint "positions" or the outputs' mean "style" codes (StyleModel.mode_seeking_view)
-MODE_SEEKING_SPACES = ("features", "positions", "style")
+# root-relative joint "positions", their "posture" (mean and spread over the clip) or the outputs' mean
+# "style" codes (StyleModel.mode_seeking_view)
+MODE_SEEKING_SPACES = ("features", "positions", "posture", "style")
 POSITION_UNIT = 0.1  # m: root-relative positions in L_ms in tenths of a metre, about one feature channel's spread
 
 
@@ -446,12 +447,17 @@ class StyleModel(FeatureCodec):
         joint positions on the canonical skeleton (:meth:`root_relative_positions`) in units of POSITION_UNIT
         (each joint weighted by how far it moves, as the diversity protocol weights it, not by the inverse
         of its spread over D_T; neither a whole-body vertical shift nor a raw output's larger skeleton
-        counts); "style" the output's mean style code (:meth:`judged_style`), whose distance is then of the same
+        counts); "posture" the same positions' mean and standard deviation over the clip's frames, per joint
+        and coordinate (the carriage and the amplitude of the movement, not the course of the action, which
+        is the content's); "style" the output's mean style code (:meth:`judged_style`), whose distance is then of the same
         kind as the style sources' codes' distance (a ratio of 1: the outputs' styles differ as the sources' do)."""
         if space == "features":
             return out
         if space == "positions":
             return self.root_relative_positions(out) / POSITION_UNIT
+        if space == "posture":
+            positions = self.root_relative_positions(out) / POSITION_UNIT
+            return torch.stack([positions.mean(1), positions.std(1)], -1)
         if space == "style":
             return self.judged_style(out)
         raise ValueError(f"mode_seeking_space {space!r}: choose one of {list(MODE_SEEKING_SPACES)}")
