@@ -1,4 +1,4 @@
-motions: v1_train_ctrl40_runs4.npz
+motions: v1_train_ctrl40_runs4_restyled.npz
 eval_motions: v1_validation.npz
 env_id: hsn_sim/Track-v1
 task:
@@ -95,3 +95,4 @@ validation_clips: 64
 device: cpu
 ray: null
 ray_workers: 1
+controller_style: random
