@@ -7,8 +7,9 @@ motion ends with S^L). Each transition has N = 40 frames, its first and last bei
 joins, so N - 2 new frames go between two pieces; in them, planted feet are held in place
 (:mod:`hsn_sim.generator.footlock`; ``foot_locking=False`` turns it off). Restyled windows are the
 style network's output, not captured motion, and their feet slide as the transitions' do: their planted
-feet are held in place too (full sequences in random styles skate 1.28x real instead of 1.30x; taking
-the captured window's contacts as the planted frames instead gave 1.29x).
+feet are held in place too (full sequences in random styles skated 1.28x real instead of 1.30x; taking
+the captured window's contacts as the planted frames instead gave 1.29x). Before that, each restyled
+window is put back on its content's route (:func:`keep_route`).
 
 Placement. The plan is a list of ground goals (the user's, or the paper's random sub-goals). A
 segment towards a goal expects a transition first, which covers about the current root speed
