@@ -13,19 +13,26 @@ from hsn_sim.controller.setup import excluded_styles_arg
 from hsn_sim.paths import CACHE_ENV, cache_dir
 
 
+def _cached_library(log_folder: Path, stem: str) -> Path:
+    """Where a library built from the cache (or a motion file) is kept under ``log_folder``; the IK's version is in
+    its name, so that a library retargeted by an earlier IK is rebuilt rather than reused."""
+    from hsn_sim.sim.ik import RETARGET_VERSION
+
+    return log_folder / "libraries" / f"{stem}_ik{RETARGET_VERSION}.npz"
+
+
 def _library_path(spec: str, split: str, log_folder: Path, cache: Path) -> str:
     """A MotionLibrary file: given as a path, built from any motion file (one clip, e.g. for DeepMimic's
     one-clip mode), built from the cache's locomotion clips ('locomotion', Track-v0's), or from every
     clip of the cache's tracker set ('all': train, validation or held_out, :mod:`hsn_sim.rl.libraries`)."""
     from hsn_sim.data.dataset import LOCOMOTION
     from hsn_sim.rl.train import build_library
-    from hsn_sim.sim.ik import RETARGET_VERSION
 
     if spec == "all":
         from hsn_sim.rl.libraries import build_tracker_library
 
         which = {"held_out": "validation"}.get(split, split)
-        out = log_folder / "libraries" / f"all_{which}_ik{RETARGET_VERSION}.npz"
+        out = _cached_library(log_folder, f"all_{which}")
         if not out.is_file():
             build_tracker_library(cache, which, out, standing=120 if which == "train" else 0)
         return str(out)
@@ -38,11 +45,11 @@ def _library_path(spec: str, split: str, log_folder: Path, cache: Path) -> str:
         from hsn_sim.envs.library import MotionLibrary
         from hsn_sim.io.load import load_motion
 
-        out = log_folder / "libraries" / f"{path.stem}_library_ik{RETARGET_VERSION}.npz"
+        out = _cached_library(log_folder, f"{path.stem}_library")
         out.parent.mkdir(parents=True, exist_ok=True)
         MotionLibrary.from_motions([load_motion(path)]).save(out)
         return str(out)
-    out = log_folder / "libraries" / f"locomotion_{split}_ik{RETARGET_VERSION}.npz"
+    out = _cached_library(log_folder, f"locomotion_{split}")
     if not out.is_file():
         out.parent.mkdir(parents=True, exist_ok=True)
         build_library(cache, LOCOMOTION, split, out, max_clips=None if split == "train" else 60)
@@ -212,11 +219,9 @@ def _evaluation_library(specs: list[str], groups: list[str] | None, log_folder: 
     files and folders in any format the importer reads."""
     from hsn_sim.envs.library import MotionLibrary
     from hsn_sim.rl.libraries import TRACKER_SETS, build_tracker_library
-    from hsn_sim.sim.ik import RETARGET_VERSION
 
     if len(specs) == 1 and specs[0] in TRACKER_SETS:
-        name = f"eval_{specs[0]}" + ("_" + "_".join(groups) if groups else "") + f"_ik{RETARGET_VERSION}.npz"
-        out = log_folder / "libraries" / name
+        out = _cached_library(log_folder, f"eval_{specs[0]}" + ("_" + "_".join(groups) if groups else ""))
         if not out.is_file():
             build_tracker_library(cache, specs[0], out, groups=tuple(groups) if groups else None)
         return MotionLibrary.load(out)

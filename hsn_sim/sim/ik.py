@@ -34,8 +34,8 @@ from hsn_sim.retarget import frame_body_rotations
 from hsn_sim.sim.model import Humanoid, load_humanoid
 
 FOOT_LEVEL, FOOT_STEEP = 0.9, 0.5  # cosines of the foot pitch: below FOOT_LEVEL the foot's side axis turns to the knee's
-STRAIGHT_BLEND = 0.02
-HYPEREXTENSION_BEND = 0.15  # sin of a bend that a knee or elbow can only reach by flexing  # sin of the bend below which a limb's hinge axis follows its least-twisted place
+STRAIGHT_BLEND = 0.02  # sin of the bend below which a limb's hinge axis follows its least-twisted place
+HYPEREXTENSION_BEND = 0.15  # sin of a bend that a knee or elbow can only reach by flexing
 REFINE_TOLERANCE = 0.01  # m: frames with a larger joint residual are refined numerically
 # Bumped when the same positions retarget differently, so that libraries built and cached by name are rebuilt
 # (2: Euler branches and whole turns chosen over the sequence instead of frame by frame)
@@ -84,10 +84,10 @@ TURNS = np.array([0.0, -2 * np.pi, 2 * np.pi])  # whole turns an angle may be mo
 def _least_clipped_turns(angles: np.ndarray, lo: np.ndarray, hi: np.ndarray, previous: np.ndarray | None) -> np.ndarray:
     """(T, n) angles clipped to [lo, hi] after each hinge's angle (T, n) is moved by the whole turns
     (:data:`TURNS`) whose clipping plus travel between frames (and from ``previous``) is least, hinge by hinge."""
-    out = np.clip(angles, lo, hi)
     candidates = angles[:, :, None] + TURNS  # (T, n, 3)
     clipped = np.clip(candidates, lo[None, :, None], hi[None, :, None])
     violation = np.abs(candidates - clipped)
+    out = clipped[..., 0].copy()  # no turn
     for i in range(angles.shape[1]):
         if not violation[:, i, 0].any() and (previous is None or abs(out[0, i] - previous[i]) < np.pi / 2):
             continue  # within the range throughout: nothing to choose
@@ -242,16 +242,16 @@ class Retargeter:
         branches = [euler]
         if n == 3:
             branches.append(np.stack([euler[:, 0] + np.pi, np.pi - euler[:, 1], euler[:, 2] + np.pi], axis=1))
-        wrapped = [centre + (b[:, :n] * signs - centre + np.pi) % (2 * np.pi) - np.pi for b in branches]
-        clipped = np.stack([np.clip(a, lo, hi) for a in wrapped])  # (branches, T, n)
+        wrapped = np.stack([centre + (b[:, :n] * signs - centre + np.pi) % (2 * np.pi) - np.pi for b in branches])
+        clipped = np.clip(wrapped, lo, hi)  # (branches, T, n)
         if n < 3:
             return clipped[0]
-        violation = np.abs(np.stack(wrapped) - clipped).sum(axis=-1)  # (branches, T)
+        violation = np.abs(wrapped - clipped).sum(axis=-1)  # (branches, T)
         continues = previous is None or np.abs(clipped[0, 0] - previous).max() < np.pi / 2
         if not violation[0].any() and continues:  # the first solution fits throughout (most motion): no choice to make
             return clipped[0]
         path = _least_travel(clipped, violation, previous)
-        return _least_clipped_turns(np.stack(wrapped)[path, np.arange(len(path))], lo, hi, previous)
+        return _least_clipped_turns(wrapped[path, np.arange(len(path))], lo, hi, previous)
 
     def joint_positions(self, qpos: np.ndarray) -> np.ndarray:
         """(T, 21, 3) joint centres of the humanoid at each configuration (MuJoCo forward kinematics)."""
