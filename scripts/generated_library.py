@@ -86,7 +86,7 @@ def controller_sequence(
     goals = scenario_goals(start[-1, 0, :2], 0.0, int(rng.integers(2**31)))
     queue = GoalQueue(start[-1, 0, :2], goals, None)
     buffer = ReferenceBuffer(start, HUMANOID)
-    planner.fill(buffer, queue, 10**9, int(round(hold * 30)), [])
+    planner.fill(buffer, queue, 10**9, int(round(hold * 30)), [], urgent=10**9)
     clip = buffer.clip
     if frames and len(clip) > frames:
         clip = Clip(name=clip.name, **{f: getattr(clip, f)[:frames] for f in CLIP_FIELDS}, fps=clip.fps)

@@ -80,8 +80,14 @@ class ReferenceBuffer:
         self._set_clip(Clip(name=old.name, **fields, fps=old.fps))
 
     def hold(self, frames: int) -> None:
-        """The last pose, held ``frames`` more frames."""
-        self.append(np.repeat(self.positions[-1:], frames, axis=0))
+        """The last pose, held ``frames`` more frames: its retargeted frame repeated, at rest (no IK to run)."""
+        c = self.clip
+        held = {f: np.repeat(getattr(c, f)[-1:], frames, axis=0) for f in CLIP_FIELDS}
+        for f in ("qvel", "body_vel", "com_vel"):
+            held[f][:] = 0.0
+        self.positions = np.concatenate([self.positions, np.repeat(self.positions[-1:], frames, axis=0)])
+        fields = {f: np.concatenate([getattr(c, f), held[f]]) for f in CLIP_FIELDS}
+        self._set_clip(Clip(name=c.name, **fields, fps=c.fps))
 
     def truncate(self, keep_until: int) -> None:
         """Keep the frames before ``keep_until`` (at least two)."""

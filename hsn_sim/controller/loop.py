@@ -132,8 +132,8 @@ class Controller:
         self._fill()
 
     def _fill(self) -> None:
-        need = self.frame + self.horizon + int(self.config.lookahead * CONTROL_HZ)
-        self.planner.fill(self.buffer, self.queue, need, self.config.hold_frames, self.log.plan_seconds)
+        need, urgent = self.frame + self.horizon + int(self.config.lookahead * CONTROL_HZ), self.frame + self.horizon + 2
+        self.planner.fill(self.buffer, self.queue, need, self.config.hold_frames, self.log.plan_seconds, urgent)
 
     # --- rewinding ---
     def restore(self, steps_back: int) -> None:

@@ -11,7 +11,9 @@ turned the way the walk faces and put where a steady stop from the walk's speed 
 is then held. A character without goals (before the first) stands. A new goal starts walking from
 standing (the generator's start from one pose). The walks of the memory bank are all in stride, so
 a plan from rest is played sped up from ``RAMP_FLOOR`` of its speed over its first ``RAMP_FRAMES``
-frames, and the plan into the stop slowed down the same way (:func:`eased`).
+frames, and the plan into the stop slowed down the same way (:func:`eased`). A call plans one piece
+(a leg, or the stop) unless the buffer would run out before the next, so that a step waits for one
+plan at most: the stop is planned in a later step than the last leg.
 """
 
 from __future__ import annotations
@@ -123,30 +125,43 @@ class Planner:
             heading = float(np.arctan2(first[0, 1], first[0, 0]))
         return np.repeat(placed(self.standing, np.zeros(2), heading)[None], 2, axis=0)
 
-    def fill(self, buffer: ReferenceBuffer, goals: GoalQueue, need: int, hold_frames: int, plan_seconds: list) -> None:
-        """Plan until the buffer holds ``need`` frames or no goal is left to plan; after the plan that reaches
-        the last goal, the stop (:meth:`stop`) and ``hold_frames`` of standing."""
-        while len(buffer) < need and goals.planned < len(goals):
-            began = time.perf_counter()
-            goal = goals.points[goals.planned]
-            here = buffer.positions[-1, 0, :2]
-            length = float(np.linalg.norm(goal - here))
-            last_leg = length <= PLAN_REACH
-            plan = self.generator.generate(
-                start=buffer.positions[-1] if buffer.at_rest else Motion(buffer.positions[-2:], CONTROL_HZ),
-                goals=[goal if last_leg else here + (goal - here) * (PLAN_REACH / length)],
-                style=self.style,
-                seed=int(self.rng.integers(2**31)),
-            )
-            positions = eased(plan.positions, start=buffer.at_rest, stop=last_leg and goals.planned + 1 == len(goals))
-            buffer.append(positions[1:])  # its first frame is the state it started from
-            if last_leg:
-                goals.arrival[goals.planned] = buffer.trimmed + len(buffer) - 1
-            goals.planned += last_leg
-            if goals.planned == len(goals):
+    def fill(
+        self, buffer: ReferenceBuffer, goals: GoalQueue, need: int, hold_frames: int, plan_seconds: list, urgent: int = 0
+    ) -> None:
+        """Plan until the buffer holds ``need`` frames, one piece per call (a step waits for one plan only)
+        unless the buffer holds fewer than ``urgent`` frames; appends to ``plan_seconds`` how long the call
+        planned. A piece is a leg towards the next goal to plan, or, once every goal is planned and the buffer
+        does not end at rest, the stop (:meth:`stop`) and ``hold_frames`` of standing."""
+        began, planned = time.perf_counter(), False
+        while len(buffer) < (urgent if planned else need):
+            if goals.planned < len(goals):
+                self._leg(buffer, goals)
+            elif not buffer.at_rest:
                 buffer.append(self.stop(buffer.positions[-2:]))
                 buffer.hold(hold_frames)
+            else:
+                break
+            planned = True
+        if planned:
             plan_seconds.append(time.perf_counter() - began)
+
+    def _leg(self, buffer: ReferenceBuffer, goals: GoalQueue) -> None:
+        """Plan towards the next goal to plan (at most ``PLAN_REACH`` of the way) and append the plan."""
+        goal = goals.points[goals.planned]
+        here = buffer.positions[-1, 0, :2]
+        length = float(np.linalg.norm(goal - here))
+        last_leg = length <= PLAN_REACH
+        plan = self.generator.generate(
+            start=buffer.positions[-1] if buffer.at_rest else Motion(buffer.positions[-2:], CONTROL_HZ),
+            goals=[goal if last_leg else here + (goal - here) * (PLAN_REACH / length)],
+            style=self.style,
+            seed=int(self.rng.integers(2**31)),
+        )
+        positions = eased(plan.positions, start=buffer.at_rest, stop=last_leg and goals.planned + 1 == len(goals))
+        buffer.append(positions[1:])  # its first frame is the state it started from
+        if last_leg:
+            goals.arrival[goals.planned] = buffer.trimmed + len(buffer) - 1
+            goals.planned += 1
 
     def stop(self, before: np.ndarray) -> np.ndarray:
         """The frames from the motion ending in ``before`` (its last two frames) into standing: the

@@ -52,32 +52,40 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
+def origin_velocities(
+    cvel: np.ndarray, xpos: np.ndarray, xipos: np.ndarray, centre: np.ndarray, mass: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """World linear and angular velocities of bodies' origins (..., n, 3) each, and the centre of mass
+    velocity (..., 3), from MuJoCo's ``cvel`` (..., n, 6) about the subtree centre ``centre`` (..., 3), the
+    bodies' origins ``xpos`` and centres of mass ``xipos`` (..., n, 3) and masses (n,)."""
+    w, v = cvel[..., :3], cvel[..., 3:]
+    moment = lambda p: _cross(w.reshape(-1, 3), (p - centre[..., None, :]).reshape(-1, 3)).reshape(w.shape)  # noqa: E731
+    at_com = v + moment(xipos)
+    return v + moment(xpos), w.copy(), (mass @ at_com) / mass.sum()
+
+
 def body_velocities(
     model: mujoco.MjModel, data: mujoco.MjData, body_ids: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """World linear and angular velocities of the bodies' origins (n, 3) each, and the centre of
-    mass velocity (3,), from ``data.cvel`` (mj_comVel must have run)."""
-    cvel = data.cvel[body_ids]
-    w, v = cvel[:, :3], cvel[:, 3:]
-    centre = data.subtree_com[body_ids[0]]
-    linear = v + _cross(w, data.xpos[body_ids] - centre)
-    at_com = v + _cross(w, data.xipos[body_ids] - centre)
-    mass = model.body_mass[body_ids]
-    return linear, w.copy(), (mass @ at_com) / mass.sum()
+    """:func:`origin_velocities` of the bodies ``body_ids`` in ``data`` (mj_comVel must have run)."""
+    return origin_velocities(
+        data.cvel[body_ids], data.xpos[body_ids], data.xipos[body_ids], data.subtree_com[body_ids[0]], model.body_mass[body_ids]
+    )
 
 
 def make_clip(ref: ReferenceTrajectory, name: str, humanoid: Humanoid | None = None) -> Clip:
     """Precompute a reference's body velocities the way the environment measures the simulation's."""
     h = humanoid or load_humanoid()
     data = mujoco.MjData(h.model)
-    T = len(ref)
-    body_vel, com_vel = np.empty((T, len(h.body_ids), 3)), np.empty((T, 3))
+    T, b = len(ref), h.body_ids
+    cvel, xpos, xipos, centre = np.empty((T, len(b), 6)), np.empty((T, len(b), 3)), np.empty((T, len(b), 3)), np.empty((T, 3))
     for t in range(T):
         data.qpos[:], data.qvel[:] = ref.qpos[t], ref.qvel[t]
         mujoco.mj_kinematics(h.model, data)
         mujoco.mj_comPos(h.model, data)
         mujoco.mj_comVel(h.model, data)
-        body_vel[t], _, com_vel[t] = body_velocities(h.model, data, h.body_ids)
+        cvel[t], xpos[t], xipos[t], centre[t] = data.cvel[b], data.xpos[b], data.xipos[b], data.subtree_com[b[0]]
+    body_vel, _, com_vel = origin_velocities(cvel, xpos, xipos, centre, h.model.body_mass[b])
     return Clip(
         name=name,
         qpos=ref.qpos.astype(np.float64),

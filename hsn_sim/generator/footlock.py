@@ -41,19 +41,20 @@ def _intervals(mask: np.ndarray) -> list[tuple[int, int]]:
 def _two_bone(
     hip: np.ndarray, knee: np.ndarray, target: np.ndarray, l1: float, l2: float, forward: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Knee and ankle positions that put the ankle as near ``target`` as the leg reaches, the knee bending
-    towards where it was (or forwards, when the leg was nearly straight and that is ill-defined)."""
+    """Knee and ankle positions (n, 3) that put each ankle as near ``target`` (n, 3) as the leg reaches, the
+    knee bending towards where it was (or forwards, when the leg was nearly straight and that is ill-defined)."""
     axis = target - hip
-    d = float(np.clip(np.linalg.norm(axis), 1e-6, l1 + l2 - 1e-6))
-    axis = axis / max(np.linalg.norm(axis), 1e-9)
+    norm = np.linalg.norm(axis, axis=1, keepdims=True)
+    d = np.clip(norm, 1e-6, l1 + l2 - 1e-6)
+    axis = axis / np.maximum(norm, 1e-9)
     a = (l1**2 - l2**2 + d**2) / (2 * d)
-    h = np.sqrt(max(l1**2 - a**2, 0.0))
-    pole = (knee - hip) - np.dot(knee - hip, axis) * axis
-    if np.linalg.norm(pole) < 0.03:  # m: a straight leg does not say where its knee points
-        pole = forward - np.dot(forward, axis) * axis
-    pole = pole / max(np.linalg.norm(pole), 1e-9)
-    new_knee = hip + a * axis + h * pole
-    return new_knee, hip + d * axis
+    h = np.sqrt(np.maximum(l1**2 - a**2, 0.0))
+    normal_part = lambda v: v - np.sum(v * axis, axis=1, keepdims=True) * axis  # noqa: E731
+    pole = normal_part(knee - hip)
+    straight = np.linalg.norm(pole, axis=1) < 0.03  # m: a straight leg does not say where its knee points
+    pole[straight] = normal_part(forward)[straight]
+    pole = pole / np.maximum(np.linalg.norm(pole, axis=1, keepdims=True), 1e-9)
+    return hip + a * axis + h * pole, hip + d * axis
 
 
 def lock_feet(positions: np.ndarray, editable: np.ndarray) -> np.ndarray:
@@ -89,9 +90,10 @@ def lock_feet(positions: np.ndarray, editable: np.ndarray) -> np.ndarray:
                         break
                     target[t, :2] = anchor
                     weight[t] = w
-        for t in np.flatnonzero(weight > 0):
-            goal = weight[t] * target[t] + (1 - weight[t]) * positions[t, ankle]
-            new_knee, new_ankle = _two_bone(out[t, hip], positions[t, knee], goal, lengths[knee], lengths[ankle], forward[t])
-            foot = positions[t, toe] - positions[t, ankle]
-            out[t, knee], out[t, ankle], out[t, toe] = new_knee, new_ankle, new_ankle + foot
+        t = np.flatnonzero(weight > 0)
+        w = weight[t, None]
+        goal = w * target[t] + (1 - w) * positions[t, ankle]
+        new_knee, new_ankle = _two_bone(out[t, hip], positions[t, knee], goal, lengths[knee], lengths[ankle], forward[t])
+        foot = positions[t, toe] - positions[t, ankle]
+        out[t, knee], out[t, ankle], out[t, toe] = new_knee, new_ankle, new_ankle + foot
     return out

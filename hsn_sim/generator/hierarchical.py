@@ -40,6 +40,7 @@ plays from frame 0 after a transition that covers the gap at the mean of its end
 from __future__ import annotations
 
 import numpy as np
+from scipy.ndimage import uniform_filter1d
 
 from hsn_sim.generator.footlock import lock_feet
 from hsn_sim.generator.interp import InterpModel
@@ -63,8 +64,6 @@ def keep_route(output: Motion, content: Motion) -> Motion:
     decodes its root by integrating velocities, and its path drifts from the content's (a median 0.22 m
     and 4 degrees by the end of a 120-frame window, up to 1.2 m and 23 degrees); the next window is placed
     where the content ends, so a short transition had to cover the gap, at up to 4.6 m/s."""
-    from scipy.ndimage import uniform_filter1d
-
     width = max(1, int(round(ROUTE_SMOOTHING * output.fps)))
     smooth = lambda x: uniform_filter1d(x, width, axis=0, mode="nearest")  # noqa: E731
     heading = lambda m: np.unwrap(np.arctan2(*facing_directions(m.positions)[:, ::-1].T))  # noqa: E731
@@ -184,7 +183,7 @@ class HierarchicalGenerator:
             raise ValueError("a style was asked for but this generator has no style model")
         if isinstance(style, Motion):
             return style
-        known = sorted({self.bank.label(i, "style") for i in range(len(self.bank))} - {None})
+        known = sorted(set(self.bank.styles) - {None})
         if not known:
             raise ValueError(
                 f"style {style!r} needs style labels, and memory bank {self.bank.name!r} has none: labels come with "
@@ -192,8 +191,7 @@ class HierarchicalGenerator:
                 "give a motion file as the style"
             )
         if style == "random":
-            labelled = [i for i in range(len(self.bank)) if self.bank.label(i, "style")]
-            return self.bank.motion(int(rng.choice(labelled)))
+            return self.bank.motion(int(rng.choice(np.flatnonzero(self.bank.styles.astype(bool)))))
         candidates = self.bank.style_windows(style)
         if len(candidates) == 0:
             raise ValueError(f"no window of style {style!r} in the memory bank; styles there: {known}")

@@ -16,6 +16,7 @@ points are the sub-goals, a goal farther than d_max is reached by several segmen
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -236,8 +237,13 @@ class MemoryBank:
         root0 = rotation_z(yaw) @ motion.root_positions[0]
         return Placement(index, yaw, np.array([start_xy[0] - root0[0], start_xy[1] - root0[1], 0.0]), target, frames, first, bend)
 
+    @functools.cached_property
+    def styles(self) -> np.ndarray:
+        """(windows,) each window's style label (None where its clip has none), as objects."""
+        return np.array([self.dataset.clips[w.clip].style for w in self.windows], dtype=object)
+
     def style_windows(self, style: str) -> np.ndarray:
-        return np.array([i for i, w in enumerate(self.windows) if self.dataset.clips[w.clip].style == style], dtype=int)
+        return np.flatnonzero(self.styles == style)
 
 
 def _displacement_direction(motion: Motion) -> float | None:

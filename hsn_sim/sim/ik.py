@@ -58,13 +58,19 @@ def _viterbi(cost0: np.ndarray, step: np.ndarray, violation: np.ndarray) -> list
     frames, ``violation`` (T, S) at each. Plain Python on lists: the loops are short and numpy's call
     overhead per frame would be most of the time."""
     cost, steps, extra = cost0.tolist(), step.tolist(), violation.tolist()
-    states = range(len(cost))
     back = []
     for t in range(1, len(extra)):
-        choice = [min(states, key=lambda j, row=row: cost[j] + row[j]) for row in steps[t - 1]]
-        cost = [cost[j] + steps[t - 1][i][j] + extra[t][i] for i, j in enumerate(choice)]
+        choice, reached = [], []
+        for row, here in zip(steps[t - 1], extra[t], strict=True):
+            best, least = 0, cost[0] + row[0]
+            for j in range(1, len(cost)):
+                if cost[j] + row[j] < least:  # strictly: a tie keeps the earlier state
+                    best, least = j, cost[j] + row[j]
+            choice.append(best)
+            reached.append(least + here)
+        cost = reached
         back.append(choice)
-    path = [min(states, key=cost.__getitem__)]
+    path = [min(range(len(cost)), key=cost.__getitem__)]
     for choice in reversed(back):
         path.append(choice[path[-1]])
     return path[::-1]

@@ -16,7 +16,7 @@ from concurrent.futures import ThreadPoolExecutor
 import mujoco
 import numpy as np
 
-from hsn_sim.envs.library import _cross
+from hsn_sim.envs.library import _cross, origin_velocities
 from hsn_sim.envs.tracking import observations, rewards, terminations
 from hsn_sim.envs.tracking.config import TrackingConfig
 from hsn_sim.envs.tracking.motions import ReferenceBank, StartSampler
@@ -234,12 +234,9 @@ class TrackingBatch:
         b = slice(1, len(self.body_ids) + 1)
         qpos, qvel, cvel, foot_pos = self.qpos[r], self.qvel[r], self.cvel[r], self.foot_pos[r]
         n = len(qpos)
-        w, v = cvel[:, b, :3], cvel[:, b, 3:]
-        centre = self.centre[r][:, None]
-        pos = self.xpos[r][:, b]
-        linear = v + _cross(w.reshape(-1, 3), (pos - centre).reshape(-1, 3)).reshape(n, -1, 3)
-        at_com = v + _cross(w.reshape(-1, 3), (self.xipos[r][:, b] - centre).reshape(-1, 3)).reshape(n, -1, 3)
-        com_vel = (self.mass[None, :, None] * at_com).sum(1) / self.mass.sum()
+        centre, pos = self.centre[r], self.xpos[r][:, b]
+        linear, w, com_vel = origin_velocities(cvel[:, b], pos, self.xipos[r][:, b], centre, self.mass)
+        centre = centre[:, None]
         wf, vf = cvel[:, self.foot_body, :3], cvel[:, self.foot_body, 3:]
         foot_vel = vf + _cross(wf.reshape(-1, 3), (foot_pos - centre).reshape(-1, 3)).reshape(n, 2, 3)
         return SimState(
