@@ -66,9 +66,12 @@ def test_a_shoulder_just_past_its_twist_limit_is_clipped_not_flipped():
     q[:, rot] = [-1.50, -1.55, -1.58, -1.62, -1.64, -1.58, -1.52]  # the range ends at -1.6
     solved = ik.geometric(ik.joint_positions(q))
     lowest = m.jnt_range[m.joint("right_shoulder_rot").id][0]
-    # within the 0.02 rad that the elbow axis's blend towards the least-twisted one (STRAIGHT_BLEND) costs
+    # within the 0.02 rad that the elbow axis's blend towards the least-twisted one (STRAIGHT_BLEND) costs; the
+    # twist is averaged over TWIST_SMOOTHING (5) frames, its ends held
+    clipped = np.maximum(q[:, rot], lowest)
+    smoothed = np.convolve(np.r_[clipped[:1], clipped[:1], clipped, clipped[-1:], clipped[-1:]], np.ones(5) / 5, "valid")
     np.testing.assert_allclose(solved[:, [flex, abd]], q[:, [flex, abd]], atol=0.03)
-    np.testing.assert_allclose(solved[:, rot], np.maximum(q[:, rot], lowest), atol=0.03)
+    np.testing.assert_allclose(solved[:, rot], smoothed, atol=0.03)
 
 
 def test_a_twist_asked_past_its_range_stays_at_the_end_it_reached():
@@ -119,3 +122,27 @@ def test_reference_of_another_model_is_refused(walk, tmp_path):
     Motion(walk.positions[:5]).save(tmp_path / "motion.npz")
     with pytest.raises(ValueError, match="not a reference trajectory"):
         ReferenceTrajectory.load(tmp_path / "motion.npz")
+
+
+def test_a_knee_whose_bend_sweeps_round_does_not_flip_the_hip():
+    """A slightly bent knee whose plane turns by half a turn about the thigh (the noise of generated legs, beyond
+    the hip's 0.8 rad twist): frame by frame, the knee's side flipped and the hip's twist jumped end to end."""
+    from scipy.spatial.transform import Rotation
+
+    ik = Retargeter()
+    m = ik.humanoid.model
+    sk = ik.humanoid.skeleton
+    q = m.qpos0.copy()
+    q[m.joint("left_knee_flex").qposadr[0]] = 0.15
+    pose = ik.joint_positions(q[None])[0]
+    hip, knee = sk.index("left_hip"), sk.index("left_knee")
+    thigh = (pose[knee] - pose[hip]) / np.linalg.norm(pose[knee] - pose[hip])
+    below = [sk.index("left_ankle"), sk.index("left_toe")]
+    frames = []
+    for angle in np.linspace(0.0, np.pi, 16):
+        p = pose.copy()
+        p[below] = pose[knee] + Rotation.from_rotvec(angle * thigh).apply(pose[below] - pose[knee])
+        frames.append(p)
+    solved = ik.geometric(np.array(frames))
+    twist = solved[:, m.joint("left_hip_rot").qposadr[0]]
+    assert np.abs(np.diff(twist)).max() < 0.4  # rad per frame: no end-to-end jump (1.6 rad)

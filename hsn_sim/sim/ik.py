@@ -7,7 +7,9 @@ frames per second):
 - pelvis and chest: full orientation from their three children (as retargeting built them);
 - upper arm / thigh: bone direction plus the elbow / knee hinge axis, which is normal to the
   plane of the limb; when the limb is nearly straight that plane is undefined and the axis
-  blends continuously into the least-twisted one, so the twist never jumps;
+  blends continuously into the least-twisted one; whether the hinge bends the limb forwards or
+  (the axis turned by half a turn) backwards is chosen over the sequence
+  (:meth:`Retargeter._limb_axis`), so the twist does not jump;
 - foot: ankle-to-toe direction with no roll (the foot's side axis stays horizontal) while the
   foot is near level, turning with the knee's axis as the foot approaches vertical;
 - spine, neck, clavicles: the least rotation that points the bone at its child;
@@ -27,6 +29,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from scipy.ndimage import uniform_filter1d
 from scipy.spatial.transform import Rotation
 
 from hsn_sim.io.export import _min_rotation
@@ -34,12 +37,13 @@ from hsn_sim.retarget import frame_body_rotations
 from hsn_sim.sim.model import Humanoid, load_humanoid
 
 FOOT_LEVEL, FOOT_STEEP = 0.9, 0.5  # cosines of the foot pitch: below FOOT_LEVEL the foot's side axis turns to the knee's
+TWIST_SMOOTHING = 5  # frames: a limb's twist is averaged over this many (the plane of a nearly straight limb is noisy)
 STRAIGHT_BLEND = 0.02  # sin of the bend below which a limb's hinge axis follows its least-twisted place
-HYPEREXTENSION_BEND = 0.15  # sin of a bend that a knee or elbow can only reach by flexing
 REFINE_TOLERANCE = 0.01  # m: frames with a larger joint residual are refined numerically
 # Bumped when the same positions retarget differently, so that libraries built and cached by name are rebuilt
-# (2: Euler branches and whole turns chosen over the sequence instead of frame by frame)
-RETARGET_VERSION = 2
+# (2: Euler branches and whole turns chosen over the sequence instead of frame by frame; 3: so is the side
+# a limb bends to)
+RETARGET_VERSION = 3
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -137,6 +141,17 @@ class Retargeter:
                 kind = "point"
             self._plan.append((j, kind, hinges))
         self._euler = {j: self._euler_sequence(hinges) for j, _, hinges in self._plan}
+        limbs = [j for j, kind, _ in self._plan if kind == "limb"]
+        self._limb_children = [sk.children[j][0] for j in limbs]
+        self._twist_reach = {j: self._twist_reach_of(j) for j in limbs}
+
+    def _twist_reach_of(self, j: int) -> float:
+        """How far (rad) joint ``j`` turns its bone about itself: the most of its hinge along the bone (0 without one)."""
+        h = self.humanoid
+        (c,) = h.skeleton.children[j]
+        bone = _unit(h.skeleton.offsets[c])
+        along = [max(-x.range[0], x.range[1]) for x in h.hinges_of(j) if np.isclose(abs(np.dot(x.axis, bone)), 1.0)]
+        return max(along, default=0.0)
 
     @staticmethod
     def _euler_sequence(hinges) -> tuple[str, np.ndarray]:
@@ -170,6 +185,7 @@ class Retargeter:
         qpos[:, 3:7] = quat
         world = {0: pelvis}
         limb_axis: dict[int, np.ndarray] = {}
+        before_axes = None if previous is None else self._hinge_axes(previous)
         for j, kind, hinges in self._plan:
             parent = world[sk.parents[j]]
             if kind == "frame":
@@ -181,17 +197,8 @@ class Retargeter:
                 d1 = _unit(positions[:, c] - positions[:, j])
                 d2 = _unit(positions[:, g] - positions[:, c])
                 v = h.hinges_of(c)[0].axis
-                least = _min_rotation(parent @ u, d1) @ parent
-                default = least @ v
-                bend = np.cross(d1, d2)
-                sign = np.where(np.sum(bend * default, axis=-1, keepdims=True) < 0, -1.0, 1.0)
-                if h.hinges_of(c)[0].range[0] >= -0.1:
-                    # a hinge that cannot hyperextend: a clear bend against the least-twisted axis is a
-                    # bend the other way round (the limb turned about itself), not a hyperextension
-                    sign = np.where(np.linalg.norm(bend, axis=-1, keepdims=True) > HYPEREXTENSION_BEND, 1.0, sign)
-                axis = _unit(sign * bend + STRAIGHT_BLEND * default)
-                axis = _unit(axis - np.sum(axis * d1, axis=-1, keepdims=True) * d1)
-                limb_axis[c] = axis
+                default = _min_rotation(parent @ u, d1) @ parent @ v
+                limb_axis[c] = axis = self._limb_axis(j, c, d1, d2, default, None if previous is None else before_axes[c])
                 desired = _frame_from(u, v, d1, axis)
             elif kind == "hinge_child":
                 (c,) = sk.children[j]
@@ -222,6 +229,49 @@ class Retargeter:
                 actual = actual @ Rotation.from_rotvec(angles[:, k, None] * hinge.axis).as_matrix()
             world[j] = parent @ actual
         return qpos
+
+    def _hinge_axes(self, qpos: np.ndarray) -> dict[int, np.ndarray]:
+        """World axes (3,) of the one-hinge joints (elbows, knees) at configuration ``qpos`` (nq,)."""
+        h = self.humanoid
+        self.data.qpos[:] = qpos
+        mujoco.mj_kinematics(h.model, self.data)
+        return {c: self.data.xmat[h.body_ids[c]].reshape(3, 3) @ h.hinges_of(c)[0].axis for c in self._limb_children}
+
+    def _limb_axis(self, j: int, c: int, d1: np.ndarray, d2: np.ndarray, default: np.ndarray, previous: np.ndarray | None):
+        """(T, 3) world axis of the one-hinge joint ``c`` (elbow, knee) below limb joint ``j`` (shoulder, hip), whose
+        bones point along ``d1`` and ``d2`` (T, 3); ``default``: the least-twisted place of the axis; ``previous``
+        (3,): the axis in the frame before.
+
+        The axis is normal to the limb's plane, bending it forwards or, turned by half a turn, backwards; a
+        nearly straight limb's plane is undefined, and there the axis blends into ``default``. Of the two,
+        each frame takes the one that fits the ranges (the twist about the bone that ``j``'s twist hinge
+        reaches, the backward bend that ``c``'s range allows) with the least turning of the axis between
+        frames, over the whole sequence (:func:`_viterbi`): chosen frame by frame, a bent arm whose plane
+        swept past the least-twisted one flipped its twist between the ranges' ends (tens of m/s at the hand).
+        The twist is then kept within the reach at the end it reached (:func:`_least_clipped_turns`) and
+        averaged over ``TWIST_SMOOTHING`` frames: the plane of a nearly straight limb swings with the
+        positions' noise (in generated motion, by up to a half turn from one frame to the next)."""
+        hinge = self.humanoid.hinges_of(c)[0]
+        bend = np.cross(d1, d2)
+        angle = np.arctan2(np.linalg.norm(bend, axis=-1), np.sum(d1 * d2, axis=-1))  # (T,) the limb's bend
+        axes = []
+        for sign in (1.0, -1.0):  # forwards, backwards
+            axis = _unit(sign * bend + STRAIGHT_BLEND * default)
+            axes.append(_unit(axis - np.sum(axis * d1, axis=-1, keepdims=True) * d1))
+        axes = np.stack(axes)  # (2, T, 3)
+        twist = np.arctan2(np.sum(np.cross(default, axes) * d1, axis=-1), np.sum(default * axes, axis=-1))
+        violation = np.maximum(np.abs(twist) - self._twist_reach[j], 0.0)
+        violation[1] += np.maximum(angle + hinge.range[0], 0.0)  # bent backwards past the range's end
+        turning = np.arccos(np.clip(np.einsum("atk,btk->abt", axes[:, 1:], axes[:, :-1]), -1.0, 1.0))  # (now, before, T - 1)
+        start = violation[:, 0] + (0.0 if previous is None else np.arccos(np.clip(axes[:, 0] @ previous, -1.0, 1.0)))
+        path = _viterbi(start, turning.transpose(2, 0, 1), violation.T)
+        reach = np.array([self._twist_reach[j]])
+        before = None
+        if previous is not None:
+            before = np.arctan2(np.cross(default[0], previous) @ d1[0], default[0] @ previous)[None]
+        twisted = _least_clipped_turns(twist[path, np.arange(len(path)), None], -reach, reach, before)[:, 0]
+        twisted = uniform_filter1d(twisted, TWIST_SMOOTHING, mode="nearest")
+        return np.cos(twisted)[:, None] * default + np.sin(twisted)[:, None] * np.cross(d1, default)
 
     def _hinge_angles(self, local: np.ndarray, j: int, hinges, previous: np.ndarray | None = None) -> np.ndarray:
         """(T, n) hinge angles, within the joint ranges, that best reproduce local rotations (T, 3, 3).
