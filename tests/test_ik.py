@@ -146,3 +146,19 @@ def test_a_knee_whose_bend_sweeps_round_does_not_flip_the_hip():
     solved = ik.geometric(np.array(frames))
     twist = solved[:, m.joint("left_hip_rot").qposadr[0]]
     assert np.abs(np.diff(twist)).max() < 0.4  # rad per frame: no end-to-end jump (1.6 rad)
+
+
+def test_a_joint_that_would_jump_moves_there_over_a_few_frames():
+    from hsn_sim.sim.ik import JUMP_EASE, _eased_jumps
+
+    angles = np.zeros((30, 3))
+    angles[15:] = [2.0, 1.0, -0.5]  # a change of Euler branch between frames 14 and 15: 3.5 rad at once
+    eased = _eased_jumps(angles)
+    first, last = 14 - JUMP_EASE, 15 + JUMP_EASE  # held at both ends, linear between
+    np.testing.assert_array_equal(eased[: first + 1], 0.0)
+    np.testing.assert_array_equal(eased[last:], angles[last:])
+    w = (np.arange(first, last + 1) - first) / (last - first)
+    np.testing.assert_allclose(eased[first : last + 1], w[:, None] * angles[-1], atol=1e-12)
+    assert np.abs(np.diff(eased, axis=0)).sum(axis=1).max() < 0.3
+    small = np.cumsum(np.full((30, 3), 0.1), axis=0)  # 0.3 rad a frame summed: no jump, left alone
+    np.testing.assert_array_equal(_eased_jumps(small), small)

@@ -16,7 +16,9 @@ frames per second):
 - each body's rotation relative to its actual (already limited) parent is split into its
   hinges' angles (see :meth:`Retargeter._hinge_angles`: no 2 pi jumps; of the two Euler
   solutions, the sequence that fits the joint ranges with the least joint travel, so that a
-  shoulder does not flip between them from frame to frame) and clipped to the joint ranges.
+  shoulder does not flip between them from frame to frame) and clipped to the joint ranges; where
+  a joint still changes branch (or the end of its range it is held at), the jump is spread over a
+  few frames (:func:`_eased_jumps`).
 
 Where a limit clips a pose, the residual grows; :meth:`Retargeter.solve` then refines those
 frames with mink (a QP-based differential IK that respects the joint limits), warm-started from
@@ -39,11 +41,13 @@ from hsn_sim.sim.model import Humanoid, load_humanoid
 FOOT_LEVEL, FOOT_STEEP = 0.9, 0.5  # cosines of the foot pitch: below FOOT_LEVEL the foot's side axis turns to the knee's
 TWIST_SMOOTHING = 5  # frames: a limb's twist is averaged over this many (the plane of a nearly straight limb is noisy)
 STRAIGHT_BLEND = 0.02  # sin of the bend below which a limb's hinge axis follows its least-twisted place
+JUMP, JUMP_EASE = 1.0, 6  # rad of a joint's hinges in one frame, and frames either side a jump is spread over
 REFINE_TOLERANCE = 0.01  # m: frames with a larger joint residual are refined numerically
+REFINE_MOVE = 0.3  # rad: the most a refinement may move a hinge from the geometric solution
 # Bumped when the same positions retarget differently, so that libraries built and cached by name are rebuilt
 # (2: Euler branches and whole turns chosen over the sequence instead of frame by frame; 3: so is the side
-# a limb bends to)
-RETARGET_VERSION = 3
+# a limb bends to; 4: a joint's jumps eased)
+RETARGET_VERSION = 4
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -105,6 +109,21 @@ def _least_clipped_turns(angles: np.ndarray, lo: np.ndarray, hi: np.ndarray, pre
         start = violation[0, i] + (0.0 if previous is None else np.abs(c[0] - previous[i]))
         path = _viterbi(start, np.abs(c[1:, :, None] - c[:-1, None, :]), violation[:, i])
         out[:, i] = c[np.arange(len(c)), path]
+    return out
+
+
+def _eased_jumps(angles: np.ndarray) -> np.ndarray:
+    """(T, n) a joint's hinge angles with each jump (a change of Euler branch or of the end a twist is held
+    at: more than ``JUMP`` rad summed over the hinges in one frame) spread linearly over the ``JUMP_EASE``
+    frames on either side. The two branches turn the body alike, so the pose does not jump, but the joint
+    would turn by up to a whole turn within one frame, which no simulated joint can follow; eased, the
+    limb leaves the target for those frames (the angles stay within the ranges, which are intervals)."""
+    steps = np.abs(np.diff(angles, axis=0)).sum(axis=1)
+    out = angles.copy()
+    for t in np.flatnonzero(steps > JUMP):
+        a, b = max(t - JUMP_EASE, 0), min(t + 1 + JUMP_EASE, len(angles) - 1)  # angles[t] -> angles[t + 1] jumped
+        w = np.linspace(0.0, 1.0, b - a + 1)[:, None]
+        out[a : b + 1] = (1 - w) * out[a] + w * out[b]
     return out
 
 
@@ -307,7 +326,7 @@ class Retargeter:
         if not violation[0].any() and continues:  # the first solution fits throughout (most motion): no choice to make
             return clipped[0]
         path = _least_travel(clipped, violation, previous)
-        return _least_clipped_turns(wrapped[path, np.arange(len(path))], lo, hi, previous)
+        return _eased_jumps(_least_clipped_turns(wrapped[path, np.arange(len(path))], lo, hi, previous))
 
     def joint_positions(self, qpos: np.ndarray) -> np.ndarray:
         """(T, 21, 3) joint centres of the humanoid at each configuration (MuJoCo forward kinematics)."""
@@ -328,7 +347,10 @@ class Retargeter:
         if len(bad):
             refined = self._refine(positions[bad], qpos[bad])
             after = np.linalg.norm(self.joint_positions(refined) - positions[bad], axis=-1)
-            better = after.max(axis=1) < residuals[bad].max(axis=1)  # keep the refinement only where it helped
+            # keep the refinement only where it helped and moved no hinge far: it solves each frame alone, and
+            # a large move is one its neighbours do not make (the jump the geometric solution eased)
+            moved = np.abs(refined[:, 7:] - qpos[bad, 7:]).max(axis=1)
+            better = (after.max(axis=1) < residuals[bad].max(axis=1)) & (moved < REFINE_MOVE)
             qpos[bad[better]] = refined[better]
             residuals[bad[better]] = after[better]
         return IKResult(qpos=qpos, residuals=residuals, refined_frames=len(bad))
