@@ -9,7 +9,7 @@ joins, so N - 2 new frames go between two pieces; in them, planted feet are held
 style network's output, not captured motion, and their feet slide as the transitions' do: their planted
 feet are held in place too (full sequences in random styles skated 1.28x real instead of 1.30x; taking
 the captured window's contacts as the planted frames instead gave 1.29x). Before that, each restyled
-window is low-pass filtered (:func:`low_passed`) and put back on its content's route (:func:`keep_route`).
+window is put back on its content's route (:func:`keep_route`).
 
 Placement. The plan is a list of ground goals (the user's, or the paper's random sub-goals). A
 segment towards a goal expects a transition first, which covers about the current root speed
@@ -40,7 +40,7 @@ plays from frame 0 after a transition that covers the gap at the mean of its end
 from __future__ import annotations
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d, uniform_filter1d
+from scipy.ndimage import uniform_filter1d
 
 from hsn_sim.generator.footlock import lock_feet
 from hsn_sim.generator.interp import InterpModel
@@ -53,18 +53,6 @@ MISSED_GOAL_TURN = np.radians(30.0)  # goal mode: how far the window after a mis
 MAX_BEND = np.radians(60.0)  # goal mode: the most a window's path is bent by (search.bent)
 MAX_SEGMENTS_PER_GOAL = 3  # goal mode: windows placed until one ends within GOAL_TOLERANCE of the goal
 GOAL_TOLERANCE = 0.4  # m: within the controller's 0.5 m goal radius, by the reference's usual tracking error
-
-
-STYLE_LOW_PASS = 1.0  # frames: the Gaussian's sigma (at 30 fps a cut-off near 5 Hz, where human motion's power ends)
-
-
-def low_passed(motion: Motion, sigma: float = STYLE_LOW_PASS) -> Motion:
-    """``motion`` filtered in time by a Gaussian of ``sigma`` frames (its ends held). The style network's outputs
-    jitter (styled plans' median peak joint acceleration is twice real motion's), and the jitter passes through
-    the IK into the tracked reference's velocities: with the restyled windows filtered, the 99th percentile of
-    60 styled controller plans' peak joint acceleration fell from 106 to 91 m/s^2 (real clips: 72), and the
-    plans whose reference changes a body's velocity by more than real clips' 99th percentile from 23 to 18."""
-    return Motion(gaussian_filter1d(motion.positions, sigma, axis=0, mode="nearest"), motion.fps, motion.provenance)
 
 
 ROUTE_SMOOTHING = 1.0  # s: keep_route corrects drift slower than this, not a style's sway within a stride
@@ -236,9 +224,7 @@ class HierarchicalGenerator:
         for p in placements:
             window = self.bank.window(p)
             if style_source is not None:
-                window = keep_route(
-                    low_passed(self.style_model.transfer(window, style_source, seed=int(rng.integers(2**31)))), window
-                )
+                window = keep_route(self.style_model.transfer(window, style_source, seed=int(rng.integers(2**31))), window)
             pieces.append(window.transformed(p.yaw, p.translation).positions)
         frames, editable = [before[-1:]], [np.zeros(1, bool)]
         previous = before
