@@ -1,4 +1,4 @@
-"""Reweighting a tracker library: factors per name pattern, the script that applies them."""
+"""The tracker library's weights: factors per name pattern, the script that applies them, the held standing keyframe."""
 
 from __future__ import annotations
 
@@ -40,3 +40,19 @@ def test_the_script_writes_the_reweighted_library(library, tmp_path, capsys):
     np.testing.assert_array_equal(
         MotionLibrary.load(tmp_path / "out.npz").weights, [3.0 if "run" in c.name else 1.0 for c in library.clips]
     )
+
+
+def test_the_training_library_holds_the_standing_keyframe_beside_the_datas_standing_frames(imported, tmp_path):
+    from hsn_sim.envs.tracking.references import standing_pose
+    from hsn_sim.rl.libraries import KEYFRAME_SHARE, STANDING_SECONDS, build_tracker_library
+
+    library = build_tracker_library(imported[0], "train", tmp_path / "lib.npz", standing=3, max_clips=12, progress=False)
+    names = [c.name for c in library.clips]
+    data_standing = [i for i, n in enumerate(names) if n.startswith("standing:") and n != "standing:keyframe"]
+    assert len(data_standing) == 3 and names[-1] == "standing:keyframe"
+    keyframe = library.clips[-1]
+    np.testing.assert_array_equal(keyframe.qpos, np.repeat(standing_pose()[None], len(keyframe), axis=0))
+    assert len(keyframe) == round(STANDING_SECONDS * 30)
+    frames = len(keyframe)  # every held clip is as long
+    assert library.weights[-1] == KEYFRAME_SHARE * 3 * frames  # a tenth of the three data standing clips' weight
+    np.testing.assert_array_equal(library.weights[data_standing], frames)

@@ -24,6 +24,7 @@ TRACKER_SETS = ("train", "validation", "held_out")
 UNTRACKABLE = ("crawl", "getup_facedown", "getup_faceup", "roll", "backflip", "sideflip", "cartwheel")
 STANDING_SPEED = 0.1  # m/s: a clip's end is standing when its pelvis moves slower over 5 frames
 STANDING_SECONDS = 10.0
+KEYFRAME_SHARE = 0.1  # the held keyframe's sampling weight, as a share of the data's standing clips'
 LOOP_SECONDS = 10.0
 
 
@@ -70,12 +71,13 @@ def build_tracker_library(
 ) -> MotionLibrary:
     """A library of tracker set ``which`` of the cache, saved to ``out``: each clip weighted by its
     frames (start bins uniform in time), plus ``standing`` standing clips (10 s each) drawn evenly
-    from the standing first and last frames found."""
+    from the standing first and last frames found, and with them the model's standing keyframe held, weighted
+    ``KEYFRAME_SHARE`` of their weight (Track-v1's packaged clips stand in it, a pose no capture holds)."""
     from tqdm import tqdm
 
     from hsn_sim.data.dataset import Dataset
     from hsn_sim.envs.library import make_clip
-    from hsn_sim.envs.tracking.references import held
+    from hsn_sim.envs.tracking.references import held, standing_pose
     from hsn_sim.sim.ik import Retargeter
     from hsn_sim.sim.reference import ReferenceTrajectory
 
@@ -100,7 +102,11 @@ def build_tracker_library(
         for k in chosen:
             c, f = still[k]
             clips.append(held(clips[c].qpos[f], STANDING_SECONDS, name=f"standing:{clips[c].name}@{f}"))
-    library = MotionLibrary(clips, weights=np.array([len(c) for c in clips], dtype=float))
+    weights = np.array([len(c) for c in clips], dtype=float)
+    if standing and still:
+        clips.append(held(standing_pose(), STANDING_SECONDS, name="standing:keyframe"))
+        weights = np.append(weights, KEYFRAME_SHARE * len(chosen) * len(clips[-1]))
+    library = MotionLibrary(clips, weights=weights)
     Path(out).parent.mkdir(parents=True, exist_ok=True)
     library.save(out)
     return library
