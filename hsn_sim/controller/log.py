@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import gc
 import sys
 from dataclasses import dataclass, field
 
@@ -21,6 +22,22 @@ def fixed_mmap_threshold() -> None:
     if sys.platform.startswith("linux"):
         with contextlib.suppress(OSError, AttributeError):
             ctypes.CDLL(None).mallopt(-3, 1 << 20)  # M_MMAP_THRESHOLD
+
+
+def loaded_objects_frozen() -> None:
+    """Once per process: collect the garbage, then leave every object the process holds (the generator, the
+    memory bank, the policy: some 370,000) out of the garbage collector's later passes (``gc.freeze``). A
+    full pass over them took 0.1-1.6 s, a stall at a random step of the 30 Hz loop: the longest plans
+    over 500 scenarios (234-319 ms, against a 99th percentile of 82 ms) were such passes. Objects made
+    later are collected as before; only reference cycles among the frozen ones would never be freed."""
+    global _frozen
+    if not _frozen:
+        gc.collect()
+        gc.freeze()
+        _frozen = True
+
+
+_frozen = False
 
 
 class Rows:

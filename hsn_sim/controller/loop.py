@@ -24,7 +24,7 @@ import numpy as np
 from hsn_sim.controller.buffer import ReferenceBuffer
 from hsn_sim.controller.config import ControllerConfig
 from hsn_sim.controller.goals import GoalQueue, scenario_goals, scenario_time_limit
-from hsn_sim.controller.log import ControllerLog, fixed_mmap_threshold
+from hsn_sim.controller.log import ControllerLog, fixed_mmap_threshold, loaded_objects_frozen
 from hsn_sim.controller.planner import Planner
 from hsn_sim.controller.rewinder import Rewinder
 from hsn_sim.controller.run import run
@@ -57,6 +57,7 @@ class Controller:
         task=None,
     ):
         fixed_mmap_threshold()
+        loaded_objects_frozen()
         if duration is not None and not (np.isfinite(duration) and duration > 0):
             raise ValueError(f"duration {duration} s: give a positive number of seconds")
         self.policy, self.seed, self.duration = policy, seed, duration
@@ -82,9 +83,8 @@ class Controller:
 
     @classmethod
     def scenario(cls, generator: HierarchicalGenerator, policy, seed: int, **kwargs) -> Controller:
-        """Random scenario ``seed`` (:func:`scenario_goals`) from the start this seed gives, with its time
-        limit as the duration."""
-        start = cls(generator, policy, seed=seed, **kwargs).buffer.positions[-1]
+        """Random scenario ``seed`` (:func:`scenario_goals`) from standing, with its time limit as the duration."""
+        start = Planner(generator, None, seed, load_humanoid()).start_pose(())[-1]  # as a controller without goals starts
         fx, fy = facing_directions(start[None])[0]
         goals = scenario_goals(start[0, :2], float(np.arctan2(fy, fx)), seed)
         return cls(generator, policy, goals=goals, seed=seed, duration=scenario_time_limit(start[0, :2], goals), **kwargs)
