@@ -236,6 +236,28 @@ def test_start_sampler_follows_failures_with_a_uniform_floor(library):
     assert in_bin == pytest.approx(p[b], abs=0.03)
 
 
+def test_a_sampler_of_another_library_takes_over_the_statistics_of_the_clips_both_hold(library):
+    config = SamplingConfig(uniform_share=0.25, preceding_weight=0.5)
+    old = StartSampler(ReferenceBank(library, 30), config, 30)
+    old.record([(1, 0, 95, True), (2, 0, 40, False)])
+    state = old.state(named=True)
+    assert list(state["names"]) == [c.name for c in library.clips]
+    # the new library: clip 0 left out, the others in another order, one clip of its own
+    clips = [library.clips[2], held(standing_pose(), 5.0, name="new standing"), library.clips[1]]
+    new = StartSampler(ReferenceBank(MotionLibrary(clips), 30), config, 30)
+    assert new.load_state(state) == 2
+    for k, was in ((0, 2), (2, 1)):  # the clip's bins, where they lie in each library
+        a, b = new.clip_first_bin[k], new.clip_last_bin[k] + 1
+        c = old.clip_first_bin[was]
+        np.testing.assert_array_equal(new.attempts[a:b], old.attempts[c : c + b - a])
+        np.testing.assert_array_equal(new.failures[a:b], old.failures[c : c + b - a])
+    fresh = slice(new.clip_first_bin[1], new.clip_last_bin[1] + 1)
+    assert not new.attempts[fresh].any() and not new.failures[fresh].any()
+    assert new.failures.sum() == old.failures.sum() > 0  # clip 1's failure came along
+    with pytest.raises(ValueError, match="bins"):
+        new.load_state({k: v for k, v in state.items() if k in ("attempts", "failures")})  # unnamed: whole or nothing
+
+
 def test_a_v1_run_validates_checkpoints_its_sampler_and_resumes(library, tmp_path, monkeypatch):
     from stable_baselines3 import PPO
 
@@ -270,8 +292,9 @@ def test_a_v1_run_validates_checkpoints_its_sampler_and_resumes(library, tmp_pat
     original = StartSampler.load_state
 
     def spying(self, state):
-        original(self, state)
+        taken = original(self, state)
         loaded["attempts"] = self.attempts.copy()
+        return taken
 
     monkeypatch.setattr(StartSampler, "load_state", spying)
     train_tracker(config, resume=str(run), progress_bar=False, timesteps=384)

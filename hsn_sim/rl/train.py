@@ -468,10 +468,16 @@ def train_tracker(
         sampling = run / "checkpoints" / f"rl_model_sampling_{steps_done}_steps.npz"
         if sampling.is_file():
             with np.load(sampling) as f:
+                sampler = start_sampler(envs)
                 try:
-                    start_sampler(envs).load_state(dict(f))
+                    taken = sampler.load_state(dict(f))
                 except ValueError as exc:  # the run goes on with another library: its statistics start afresh
                     print(f"{sampling}: not loaded ({exc}); failure statistics start afresh")
+                else:
+                    if taken < len(sampler.clip_names):  # another library: the clips both hold keep theirs
+                        print(
+                            f"{sampling}: failure statistics of {taken} of this library's {len(sampler.clip_names)} clips taken over"
+                        )
     checkpoints = (SamplingCheckpoint if v1 else CheckpointCallback)(
         save_freq=max(config.checkpoint_every // config.envs_total, 1),
         save_path=str(run / "checkpoints"),
@@ -541,7 +547,7 @@ class SamplingCheckpoint(CheckpointCallback):
 
     def _on_step(self) -> bool:
         if self.n_calls % self.save_freq == 0:
-            state = start_sampler(self.training_env).state()
+            state = start_sampler(self.training_env).state(named=True)
             path = Path(self.save_path) / f"{self.name_prefix}_sampling_{self.num_timesteps}_steps.npz"
             path.parent.mkdir(parents=True, exist_ok=True)
             np.savez(path, **state)

@@ -89,6 +89,7 @@ class StartSampler:
         self.clip_first_bin = np.searchsorted(self.bin_clip, np.arange(len(bank)))
         per_clip = np.bincount(self.bin_clip, minlength=len(bank))
         self.clip_last_bin = self.clip_first_bin + per_clip - 1
+        self.clip_names = list(bank.names)
         base = bank.weights[self.bin_clip] / per_clip[self.bin_clip]
         if base.sum() <= 0:
             raise ValueError("every clip has weight 0")
@@ -138,12 +139,38 @@ class StartSampler:
                     self.failures[b1 - 1] += self.config.preceding_weight
         self._update()
 
-    def state(self) -> dict:
-        return {"attempts": self.attempts.copy(), "failures": self.failures.copy()}
+    def state(self, named: bool = False) -> dict:
+        """The failure statistics per bin; ``named``: with each clip's name and number of bins, so that a
+        sampler of another library can take over the statistics of the clips both hold (:meth:`load_state`)."""
+        state = {"attempts": self.attempts.copy(), "failures": self.failures.copy()}
+        if named:
+            state["names"] = np.array(self.clip_names)
+            state["clip_bins"] = self.clip_last_bin - self.clip_first_bin + 1
+        return state
 
-    def load_state(self, state: dict) -> None:
-        if state["attempts"].shape != self.attempts.shape:
-            raise ValueError(f"sampling statistics of {len(state['attempts'])} bins, this library has {len(self.attempts)}")
-        self.attempts[:] = state["attempts"]
-        self.failures[:] = state["failures"]
+    def load_state(self, state: dict) -> int:
+        """Take over the statistics of :meth:`state`; returns how many clips' statistics were taken. Named
+        statistics of another library are taken clip by clip, for the clips of the same name and number of
+        bins (the others start afresh); unnamed ones only whole, from a library of as many bins."""
+        if "names" not in state or np.array_equal(state["names"], self.clip_names):
+            if state["attempts"].shape != self.attempts.shape:
+                raise ValueError(f"sampling statistics of {len(state['attempts'])} bins, this library has {len(self.attempts)}")
+            self.attempts[:] = state["attempts"]
+            self.failures[:] = state["failures"]
+            self._update()
+            return len(self.clip_names)
+        saved_first = np.concatenate([[0], np.cumsum(state["clip_bins"])])
+        saved = {str(name): k for k, name in enumerate(state["names"])}
+        self.attempts[:] = 0.0
+        self.failures[:] = 0.0
+        taken = 0
+        for k, name in enumerate(self.clip_names):
+            j = saved.get(name)
+            first, bins = self.clip_first_bin[k], self.clip_last_bin[k] - self.clip_first_bin[k] + 1
+            if j is None or state["clip_bins"][j] != bins:
+                continue
+            self.attempts[first : first + bins] = state["attempts"][saved_first[j] : saved_first[j] + bins]
+            self.failures[first : first + bins] = state["failures"][saved_first[j] : saved_first[j] + bins]
+            taken += 1
         self._update()
+        return taken
