@@ -87,10 +87,10 @@ class StartSampler:
         self.bin_first = np.array(first)
         self.bin_count = np.array(count)
         self.clip_first_bin = np.searchsorted(self.bin_clip, np.arange(len(bank)))
-        per_clip = np.bincount(self.bin_clip, minlength=len(bank))
-        self.clip_last_bin = self.clip_first_bin + per_clip - 1
+        self.clip_bins = np.bincount(self.bin_clip, minlength=len(bank))
+        self.clip_last_bin = self.clip_first_bin + self.clip_bins - 1
         self.clip_names = list(bank.names)
-        base = bank.weights[self.bin_clip] / per_clip[self.bin_clip]
+        base = bank.weights[self.bin_clip] / self.clip_bins[self.bin_clip]
         if base.sum() <= 0:
             raise ValueError("every clip has weight 0")
         self.base = base / base.sum()
@@ -145,7 +145,7 @@ class StartSampler:
         state = {"attempts": self.attempts.copy(), "failures": self.failures.copy()}
         if named:
             state["names"] = np.array(self.clip_names)
-            state["clip_bins"] = self.clip_last_bin - self.clip_first_bin + 1
+            state["clip_bins"] = self.clip_bins.copy()
         return state
 
     def load_state(self, state: dict) -> int:
@@ -166,7 +166,7 @@ class StartSampler:
         taken = 0
         for k, name in enumerate(self.clip_names):
             j = saved.get(name)
-            first, bins = self.clip_first_bin[k], self.clip_last_bin[k] - self.clip_first_bin[k] + 1
+            first, bins = self.clip_first_bin[k], self.clip_bins[k]
             if j is None or state["clip_bins"][j] != bins:
                 continue
             self.attempts[first : first + bins] = state["attempts"][saved_first[j] : saved_first[j] + bins]
