@@ -319,11 +319,15 @@ class StyleModel(FeatureCodec):
 
     def encode(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(content features with the route, style features) of normalised features (B, T, 65)."""
+        return self.content_code(x), self.net.style(x)
+
+    def content_code(self, x: torch.Tensor) -> torch.Tensor:
+        """Content features with the route of normalised features (B, T, 65), checked to be finite."""
         bad = ~torch.isfinite(x).all(-1)
         if bad.any():
             b, t = (int(v) for v in torch.nonzero(bad)[0])
             raise ValueError(f"style model input has NaN or inf at item {b}, frame {t}")
-        return self.net.content(x, self.route_of(x)), self.net.style(x)
+        return self.net.content(x, self.route_of(x))
 
     def contacts(self, x: torch.Tensor) -> torch.Tensor:
         """(B, T, 4) float: the sole points of normalised features x (B, T, 65) on the ground, by the rule
@@ -484,7 +488,7 @@ class StyleModel(FeatureCodec):
         x, yaw, shift = self._content_tensor(content)
         T = x.shape[1]
         s = self._style_tensor(style, T, seed)
-        h_c, _ = self.encode(x)
+        h_c = self.content_code(x)  # the content's own style is not needed
         h_s = self.net.style(s)
         if (
             self.net.config.style_pool == "frame" and h_s.shape[1] < T
