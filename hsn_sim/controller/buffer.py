@@ -15,6 +15,7 @@ Track-v1 (:class:`hsn_sim.envs.tracking.TrackingEnv`) have that method.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
@@ -141,3 +142,25 @@ class ReferenceBuffer:
         if k < 0:
             raise ValueError(f"frame {frame} was dropped from the buffer (it keeps what a display still shows)")
         return min(k, len(self.positions) - 1)
+
+
+@dataclass(frozen=True)
+class Staged:
+    """A leg generated but not yet on the buffer: its frames (the first after the buffer's end on), the
+    buffer's last frame they were planned from and its frame count then (counted from the run's first),
+    and the goal it arrives at (None: a leg towards it)."""
+
+    positions: np.ndarray
+    planned_from: np.ndarray
+    buffer_end: int
+    goal: int | None
+
+    def onto(self, buffer: ReferenceBuffer) -> np.ndarray | None:
+        """Its frames carried along with the buffer's recentring since, or None when the buffer's end changed
+        otherwise (cut or held: the leg no longer follows on)."""
+        if buffer.trimmed + len(buffer) != self.buffer_end:
+            return None
+        shift = buffer.positions[-1] - self.planned_from
+        if not np.allclose(shift, shift[0], atol=1e-9) or abs(shift[0, 2]) > 1e-9:
+            return None
+        return self.positions + shift[0]

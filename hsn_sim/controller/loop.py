@@ -125,9 +125,9 @@ class Controller:
         self.set_goals(np.vstack([*pending, xy]) if pending else xy)
 
     def replan(self) -> None:
-        """Cut the buffer a few frames after the playhead (the frames the policy looks at stay) and plan
-        from there towards the goals not reached yet."""
+        """Cut the buffer a few frames after the playhead (the policy's frames stay); plan on from there."""
         self.queue.unplan_pending()
+        self.planner.staged = None  # planned towards the old goals
         self.buffer.truncate(self.frame + self.horizon + self.config.keep_after_replan)
         self._fill()
 

@@ -11,9 +11,10 @@ turned the way the walk faces and put where a steady stop from the walk's speed 
 is then held. A character without goals (before the first) stands. A new goal starts walking from
 standing (the generator's start from one pose). The walks of the memory bank are all in stride, so
 a plan from rest is played sped up from ``RAMP_FLOOR`` of its speed over its first ``RAMP_FRAMES``
-frames, and the plan into the stop slowed down the same way (:func:`eased`). A call plans one piece
-(a leg, or the stop) unless the buffer would run out before the next, so that a step waits for one
-plan at most: the stop is planned in a later step than the last leg.
+frames, and the plan into the stop slowed down the same way (:func:`eased`). A call does one piece of
+work unless the buffer would run out before the next: a leg is generated in one call (:class:`Staged`)
+and retargeted onto the buffer in the next, and the stop is planned in a later call than the last
+leg, so that a step waits for about half a leg's planning at most.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ import time
 import mujoco
 import numpy as np
 
-from hsn_sim.controller.buffer import ReferenceBuffer
+from hsn_sim.controller.buffer import ReferenceBuffer, Staged
 from hsn_sim.controller.goals import GoalQueue
 from hsn_sim.data.dataset import Dataset
 from hsn_sim.envs.track import CONTROL_HZ
@@ -115,6 +116,7 @@ class Planner:
         self.generator = generator
         self.style = style
         self.rng = np.random.default_rng(seed)
+        self.staged: Staged | None = None  # the leg the next call puts on the buffer
         from_data = data_standing_pose(generator.bank.dataset)
         self.standing = standing_pose(humanoid) if from_data is None else from_data
 
@@ -128,13 +130,21 @@ class Planner:
     def fill(
         self, buffer: ReferenceBuffer, goals: GoalQueue, need: int, hold_frames: int, plan_seconds: list, urgent: int = 0
     ) -> None:
-        """Plan until the buffer holds ``need`` frames, one piece per call (a step waits for one plan only)
+        """Plan until the buffer holds ``need`` frames, one piece per call (a step waits for one piece only)
         unless the buffer holds fewer than ``urgent`` frames; appends to ``plan_seconds`` how long the call
-        planned. A piece is a leg towards the next goal to plan, or, once every goal is planned and the buffer
-        does not end at rest, the stop (:meth:`stop`) and ``hold_frames`` of standing."""
+        planned. A piece is the staged leg put on the buffer (its IK), a leg towards the next goal to plan
+        generated and staged, or, once every goal is planned and the buffer does not end at rest, the stop
+        (:meth:`stop`) and ``hold_frames`` of standing."""
         began, planned = time.perf_counter(), False
         while len(buffer) < (urgent if planned else need):
-            if goals.planned < len(goals):
+            staged, self.staged = self.staged, None
+            frames = None if staged is None else staged.onto(buffer)
+            if frames is not None:
+                buffer.append(frames)
+                if staged.goal is not None:
+                    goals.arrival[staged.goal] = buffer.trimmed + len(buffer) - 1
+                    goals.planned += 1
+            elif goals.planned < len(goals):
                 self._leg(buffer, goals)
             elif not buffer.at_rest:
                 buffer.append(self.stop(buffer.positions[-2:]))
@@ -146,7 +156,7 @@ class Planner:
             plan_seconds.append(time.perf_counter() - began)
 
     def _leg(self, buffer: ReferenceBuffer, goals: GoalQueue) -> None:
-        """Plan towards the next goal to plan (at most ``PLAN_REACH`` of the way) and append the plan."""
+        """Plan towards the next goal to plan (at most ``PLAN_REACH`` of the way) and stage the plan."""
         goal = goals.points[goals.planned]
         here = buffer.positions[-1, 0, :2]
         length = float(np.linalg.norm(goal - here))
@@ -158,10 +168,9 @@ class Planner:
             seed=int(self.rng.integers(2**31)),
         )
         positions = eased(plan.positions, start=buffer.at_rest, stop=last_leg and goals.planned + 1 == len(goals))
-        buffer.append(positions[1:])  # its first frame is the state it started from
-        if last_leg:
-            goals.arrival[goals.planned] = buffer.trimmed + len(buffer) - 1
-            goals.planned += 1
+        self.staged = Staged(  # its first frame is the state it started from
+            positions[1:], buffer.positions[-1].copy(), buffer.trimmed + len(buffer), goals.planned if last_leg else None
+        )
 
     def stop(self, before: np.ndarray) -> np.ndarray:
         """The frames from the motion ending in ``before`` (its last two frames) into standing: the

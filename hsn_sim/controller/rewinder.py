@@ -7,7 +7,7 @@ seed; a fall that comes back within a second is a retry of the same one, rewound
 time, and after ``rewind_tries`` (4) it is kept; so is a fall after the last goal (a replan would
 stand the same way again). A snapshot holds the environment's state with MuJoCo's warning counters
 (:meth:`hsn_sim.envs.track.TrackingEnv.save_state`: else every later step would report the warning of
-the step undone again), the observation, the goals' and the planner's random state and the log's
+the step undone again), the observation, the goals, the planner's random state and staged leg, and the log's
 lengths. The reference buffer is not copied: frames appended later are cut off, and the recentring
 of the frames ahead is undone.
 """
@@ -19,6 +19,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from hsn_sim.controller.buffer import Staged
 from hsn_sim.envs.track import CONTROL_HZ
 from hsn_sim.envs.tracking.state import EnvState
 
@@ -34,6 +35,7 @@ class Snapshot:
     buffer_frames: int
     goals: tuple[list, list, int]  # GoalQueue.state()
     rng: dict
+    staged: Staged | None  # the planner's leg generated but not yet on the buffer
     logged: tuple[int, int, int, int, int]  # ControllerLog.lengths()
     shift: tuple[int, float, float] | None = None  # the recentring this step made: first frame, dx, dy
 
@@ -62,6 +64,7 @@ class Rewinder:
                 buffer_frames=len(c.buffer),
                 goals=c.queue.state(),
                 rng=c.planner.rng.bit_generator.state,
+                staged=c.planner.staged,  # frozen: kept by reference
                 logged=c.log.lengths(),
             )
         )
@@ -82,6 +85,7 @@ class Rewinder:
         c.frame, c.obs = snap.env.frame, snap.obs
         c.queue.restore(snap.goals)
         c.planner.rng.bit_generator.state = snap.rng
+        c.planner.staged = snap.staged
         c.log.cut(snap.logged)
 
     def steps_for_fall(self, logged: int) -> int:
