@@ -49,6 +49,22 @@ def test_features_round_trip(windows):
     np.testing.assert_allclose(motion_features(positions), feats, atol=1e-5)
 
 
+def test_bone_length_error_is_zero_on_real_motion_and_the_mean_squared_stretch_otherwise(windows):
+    from hsn_sim.skeleton import canonical
+
+    feats, _ = windows
+    model = tiny_model(feats)
+    real = torch.as_tensor(feats[:2])
+    assert model.bone_length_error(model.normalize(real)).item() == pytest.approx(0.0, abs=1e-6)  # canonical bones
+    positions = features_to_positions(feats[:2].astype(np.float64))
+    root = positions[..., :1, :]
+    stretched = np.stack([motion_features(p) for p in root + 1.1 * (positions - root)])  # every bone 10 % longer
+    lengths = canonical().bone_lengths[1:]
+    expected = np.mean((0.1 * lengths / 0.1) ** 2)  # (0.1 L_j / POSITION_UNIT)^2 averaged over the bones
+    x = model.normalize(torch.as_tensor(stretched, dtype=torch.float32))
+    assert model.bone_length_error(x).item() == pytest.approx(expected, rel=1e-3)
+
+
 def test_every_loss_term_is_a_finite_scalar(windows):
     feats, clips = windows
     model = tiny_model(feats)
@@ -56,7 +72,7 @@ def test_every_loss_term_is_a_finite_scalar(windows):
     pair = style_pairs(clips[:8], torch.Generator().manual_seed(0))
     assert np.all(clips[:8][pair.numpy()] != clips[:8])  # style sources come from other clips
     terms = model.losses(x, pair, foot_weight=0.3)
-    assert set(terms) == {"rec", "cst", "rte", "trn", "foot", "ms", "sr", "total"}
+    assert set(terms) == {"rec", "cst", "rte", "trn", "foot", "ms", "sr", "bone", "total"}
     for name, value in terms.items():
         assert value.shape == (), name
         assert torch.isfinite(value), name

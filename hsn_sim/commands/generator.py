@@ -28,6 +28,7 @@ def cmd_train_style(args) -> int:
         mode_seeking_bound=args.mode_seeking_bound,
         mode_seeking_space=args.mode_seeking_space,
         style_regression_weight=args.style_regression_weight,
+        bone_weight=args.bone_weight,
         snapshot_every=args.snapshot_every,
         content_adversary=args.content_adversary,
         style_adversary=args.style_adversary,
@@ -257,6 +258,12 @@ def add_parsers(sub, train, evaluate) -> None:
         type=float,
         default=0.0,
         help="weight of L_sr: the transfer output's mean style code (fixed style encoder) against its source's (0: none)",
+    )
+    p.add_argument(
+        "--bone-weight",
+        type=float,
+        default=0.0,
+        help="weight of L_bone: the outputs' bone lengths against the canonical skeleton's, in tenths of a metre (0: none)",
     )
     p.add_argument("--learning-rate", type=float, default=5e-4)
     p.add_argument("--lr-decay", type=float, default=0.97, help="learning rate factor per epoch")

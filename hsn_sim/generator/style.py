@@ -355,6 +355,7 @@ class StyleModel(FeatureCodec):
         mode_seeking_bound: float | None = None,
         mode_seeking_space: str = "features",
         style_regression_weight: float = 0.0,
+        bone_weight: float = 0.0,
     ) -> dict:
         """Every loss term for a batch x (B, T, 65, normalised); ``pair[b]`` is the style source of b for L_trn.
         ``foot_weight``: weight of L_foot, the foot sliding of the reconstruction and of the transfer
@@ -366,7 +367,8 @@ class StyleModel(FeatureCodec):
         mean absolute difference between the transfer output's mean style code, read by the style encoder
         as a fixed judge (:meth:`judged_style`), and its style source's, detached (MUNIT's style
         reconstruction, Huang et al. 2018): each exemplar's code, not only its label, must come out in
-        the output. A dict given as ``tensors``
+        the output. ``bone_weight``: weight of L_bone (ours; 0: none), :meth:`bone_length_error` of the
+        reconstruction and of the transfer output. A dict given as ``tensors``
         receives the codes "content" and "style" of x and, with L_trn, the transfer output "transfer"
         (for the training-only critics of :mod:`hsn_sim.generator.style_critics`)."""
         h_c, h_s = self.encode(x)
@@ -384,6 +386,7 @@ class StyleModel(FeatureCodec):
         }
         contacts = self.contacts(x) if foot_weight > 0 else None
         terms["foot"] = self.foot_sliding(rec, contacts) if contacts is not None else torch.zeros(())
+        terms["bone"] = self.bone_length_error(rec) if bone_weight > 0 else torch.zeros(())
         if transfer_loss:
             h_s_other = h_s[pair]
             out = self.net.decode(h_c, h_s_other)
@@ -393,6 +396,8 @@ class StyleModel(FeatureCodec):
             terms["trn"] = torch.mean((c_hat - h_c) ** 2) + torch.mean((gram(s_hat) - gram(h_s_other)) ** 2)
             if contacts is not None:
                 terms["foot"] = terms["foot"] + self.foot_sliding(out, contacts)
+            if bone_weight > 0:
+                terms["bone"] = terms["bone"] + self.bone_length_error(out)
             terms["ms"] = torch.zeros(())
             if mode_seeking_weight > 0:  # the same contents in a second set of styles: item b-1's style source
                 second = pair.roll(1)
@@ -417,8 +422,22 @@ class StyleModel(FeatureCodec):
             + foot_weight * terms["foot"]
             + mode_seeking_weight * terms["ms"]
             + style_regression_weight * terms["sr"]
+            + bone_weight * terms["bone"]
         )
         return terms
+
+    def bone_length_error(self, x: torch.Tensor) -> torch.Tensor:
+        """Mean over bones and frames of the squared difference between each bone's length in normalised features
+        x (B, T, 65) and its canonical length, in units of POSITION_UNIT. Real features have canonical bones
+        (0); ``transfer`` stretches an output's bones to them along their directions, and a short raw bone's
+        direction is unstable: a wrist the decoder put a few centimetres from its elbow swung the fitted
+        forearm by 0.5-0.8 rad a frame."""
+        local = self.denormalize(x)[..., :63].reshape(x.shape[:-1] + (21, 3))
+        skeleton = canonical()
+        parents = torch.tensor(skeleton.parents[1:].tolist())
+        lengths = (local[..., 1:, :] - local[..., parents, :]).norm(dim=-1)
+        canonical_lengths = torch.as_tensor(skeleton.bone_lengths[1:], dtype=x.dtype)
+        return torch.mean(((lengths - canonical_lengths) / POSITION_UNIT) ** 2)
 
     def root_relative_positions(self, x: torch.Tensor) -> torch.Tensor:
         """(B, T, 21, 3) joint positions relative to the root joint (m) of normalised features x (B, T, 65), on the

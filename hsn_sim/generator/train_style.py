@@ -50,6 +50,7 @@ class StyleTrainConfig:
     mode_seeking_bound: float | None = None  # L_ms's ratio clipped here (None: not clipped)
     mode_seeking_space: str = "features"  # what L_ms compares of two outputs (style.MODE_SEEKING_SPACES)
     style_regression_weight: float = 0.0  # weight of L_sr, the output's style code against its source's (0: none)
+    bone_weight: float = 0.0  # weight of L_bone, the outputs' bone lengths against the canonical ones (0: none)
     snapshot_every: int = 0  # also keep model.pt as epoch_<N>.pt every this many epochs (0: never)
     content_adversary: float = 0.0  # gradient-reversal weight of a style adversary on the content code (0: none)
     style_adversary: float = 0.0  # gradient-reversal weight of a content adversary on the mean style code (0: none)
@@ -217,6 +218,7 @@ def train_style(
                 mode_seeking_bound=config.mode_seeking_bound,
                 mode_seeking_space=config.mode_seeking_space,
                 style_regression_weight=config.style_regression_weight,
+                bone_weight=config.bone_weight,
             )
             critic_terms(terms, tensors, config, critics, discriminator, d_labels, idx, pair)
             optimizer.zero_grad()
@@ -266,6 +268,7 @@ def train_style(
             "mode_seeking_bound": config.mode_seeking_bound,
             "mode_seeking_space": config.mode_seeking_space,
             "style_regression_weight": config.style_regression_weight,
+            "bone_weight": config.bone_weight,
             "content_adversary": config.content_adversary,
             "style_adversary": config.style_adversary,
             "discriminator_weight": config.discriminator_weight,
