@@ -60,6 +60,7 @@ def main() -> None:
     parser.add_argument("--scenarios", type=int, default=20, help="without --seeds: seeds FIRST ... FIRST+SCENARIOS-1")
     parser.add_argument("--first-seed", type=int, default=0)
     parser.add_argument("--style", help="a style label of the bank or 'random' (loads the style model)")
+    parser.add_argument("--style-model", help="style model file for --style (default: policies/style/model.pt)")
     parser.add_argument("--benchmark", action="store_true", help="one 60 s scenario for the real-time factor")
     parser.add_argument("--no-rewind", action="store_true", help="keep every fall (ControllerConfig.rewind_seconds = 0)")
     parser.add_argument("--hold", type=float, default=0.0, help="seconds simulated after the last goal, standing")
@@ -79,11 +80,13 @@ def main() -> None:
     if args.style not in (None, "random") and any(args.style.startswith(p) for p in args.exclude_styles):
         parser.error(f"style {args.style!r} is left out of the bank by --exclude-styles {','.join(args.exclude_styles)}")
     torch.set_num_threads(1)
+    if args.style_model and not args.style:
+        parser.error("--style-model is the model of --style: give --style LABEL or --style random too")
     style_model = None
     if args.style:
-        from hsn_sim.generator.style import default_style_model
+        from hsn_sim.generator.style import StyleModel, default_style_model
 
-        style_model = default_style_model()
+        style_model = StyleModel.load(args.style_model) if args.style_model else default_style_model()
     generator = controller_generator(Path(args.cache), style_model, args.exclude_styles)
     policy = controller_policy(args.policy)
     config = ControllerConfig(rewind_seconds=0.0) if args.no_rewind else ControllerConfig()

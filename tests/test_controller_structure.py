@@ -59,3 +59,9 @@ def test_the_training_environment_is_registered_from_the_package():
 
     assert gym.spec("hsn_sim/ControlTrack-v0").entry_point == "hsn_sim.controller.env:ControllerLoopEnv"
     assert ControllerLoopEnv.__module__ == "hsn_sim.controller.env"
+
+
+def test_the_evaluation_script_refuses_a_style_model_without_a_style():
+    script = ROOT / "scripts" / "eval_controller.py"
+    out = subprocess.run([sys.executable, str(script), "--style-model", "m.pt"], capture_output=True, text=True, check=False)
+    assert out.returncode == 2 and "--style-model is the model of --style" in out.stderr
