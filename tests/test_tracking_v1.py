@@ -308,6 +308,15 @@ def test_a_v1_run_validates_checkpoints_its_sampler_and_resumes(library, tmp_pat
 
     milestone = export_run(run, tmp_path / "milestone", latest_checkpoint(run)[:2])
     assert TrackerPolicy.load(milestone).task == config.tracking
+    earlier = export_run(
+        run,
+        tmp_path / "at_256",
+        (run / "checkpoints" / "rl_model_256_steps.zip", run / "checkpoints" / "rl_model_vecnormalize_256_steps.pkl"),
+    )
+    assert [r.split(",")[0] for r in (earlier / "validation.csv").read_text().splitlines()[1:]] == [
+        "128",
+        "256",
+    ]  # its curve ends there
     assert json.loads((milestone / "policy.json").read_text())["num_timesteps"] == 384
     loaded.clear()
     saved = (milestone / "training.yml").read_text()
@@ -320,6 +329,7 @@ def test_a_v1_run_validates_checkpoints_its_sampler_and_resumes(library, tmp_pat
     with np.load(milestone / "sampling.npz") as f:
         assert np.array_equal(loaded["attempts"], f["attempts"])
     assert PPO.load(second / "Track-v1.zip").num_timesteps == 512
+    assert list((second / "tensorboard").glob("*/events.out.tfevents.*"))  # its own folder, not the first run's
     assert len((second / "validation.csv").read_text().splitlines()) == 5  # the curve goes on
     third = run_from_policy(milestone, tmp_path / "elsewhere", library_path, library_path, str(tmp_path / "cache"))
     assert saved_config(third).controller_cache == str(tmp_path / "cache")  # this machine's, for loop environments

@@ -407,9 +407,11 @@ def export_run(run: Path, out: Path, checkpoint: tuple[Path, Path]) -> Path:
     sampling = run / "checkpoints" / f"rl_model_sampling_{steps}_steps.npz"
     if sampling.is_file():
         shutil.copyfile(sampling, folder / "sampling.npz")
-    for name in ("validation.csv", "timing.json"):
-        if (run / name).is_file():
-            shutil.copyfile(run / name, folder / name)
+    if (run / "validation.csv").is_file():  # the curve up to the exported checkpoint
+        with open(run / "validation.csv") as f:
+            write_rows(folder / "validation.csv", [r for r in csv.DictReader(f) if int(r["steps"]) <= steps])
+    if (run / "timing.json").is_file():
+        shutil.copyfile(run / "timing.json", folder / "timing.json")
     return folder
 
 
@@ -460,7 +462,7 @@ def train_tracker(
         )
         if not resume:  # a new run from another's weights counts its own steps
             model.num_timesteps = 0
-            model.tensorboard_log = str(run / "tensorboard")
+        model.tensorboard_log = str(run / "tensorboard")  # the saved model names the folder of the run it began in
     else:
         envs = VecNormalize(envs, norm_obs=True, norm_reward=False, gamma=config.gamma)
         model = new_model(envs, config, run)
