@@ -60,7 +60,8 @@ label-conditioned discriminator of the critics every exemplar of a style label g
 same output; the two outputs compared as normalised features, as root-relative joint positions or as
 their own style codes (``mode_seeking_space``); and (ours, ``style_regression_weight``, 0 by default)
 + w L_sr, MUNIT's style reconstruction (Huang et al. 2018): the transfer output's mean style code, read
-by the style encoder held fixed, against its style source's.
+by the style encoder held fixed, against its style source's; and (ours, ``bone_weight``, 0 by default)
++ w L_bone, the outputs' bone lengths against the canonical skeleton's (:meth:`StyleModel.bone_length_error`).
 
 Diversity at generation time comes from the style source: ``transfer(content, style)`` keeps the
 content's actions and route and takes the style of another clip; ``seed`` picks the style window
