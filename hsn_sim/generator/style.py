@@ -78,6 +78,7 @@ import torch
 from torch import nn
 
 from hsn_sim.generator.artifact import load_model, save_model
+from hsn_sim.generator.bones import PARENTS, bone_lengths
 from hsn_sim.generator.features import N_FEATURES, N_ROUTE, Normalizer, features_to_positions, motion_features, route
 from hsn_sim.motion import Motion, contacts_of_soles, rotation_z, sole_points
 from hsn_sim.paths import policies_dir
@@ -433,12 +434,13 @@ class StyleModel(FeatureCodec):
         (0); ``transfer`` stretches an output's bones to them along their directions, and a short raw bone's
         direction is unstable: a wrist the decoder put a few centimetres from its elbow swung the fitted
         forearm by 0.5-0.8 rad a frame."""
-        local = self.denormalize(x)[..., :63].reshape(x.shape[:-1] + (21, 3))
-        skeleton = canonical()
-        parents = torch.tensor(skeleton.parents[1:].tolist())
-        lengths = (local[..., 1:, :] - local[..., parents, :]).norm(dim=-1)
-        canonical_lengths = torch.as_tensor(skeleton.bone_lengths[1:], dtype=x.dtype)
-        return torch.mean(((lengths - canonical_lengths) / POSITION_UNIT) ** 2)
+        local = self._local_joints(x)
+        lengths = (local[..., 1:, :] - local[..., list(PARENTS[1:]), :]).norm(dim=-1)
+        return torch.mean(((lengths - bone_lengths(x.dtype)) / POSITION_UNIT) ** 2)
+
+    def _local_joints(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, T, 21, 3) the joint positions (m) of normalised features x (B, T, 65), over the root's ground point."""
+        return self.denormalize(x)[..., :63].reshape(x.shape[:-1] + (21, 3))
 
     def root_relative_positions(self, x: torch.Tensor) -> torch.Tensor:
         """(B, T, 21, 3) joint positions relative to the root joint (m) of normalised features x (B, T, 65), on the
@@ -446,7 +448,7 @@ class StyleModel(FeatureCodec):
         about what ``transfer`` shows of an output (its fit_skeleton keeps the bones' directions and
         rescales the root's height by the legs' length). So neither the root's height and path nor the raw
         output's bone lengths count: the root-relative coordinates that the diversity protocol reads."""
-        local = self.denormalize(x)[..., :63].reshape(x.shape[:-1] + (21, 3))
+        local = self._local_joints(x)
         skeleton = canonical()
         lengths = torch.as_tensor(skeleton.bone_lengths, dtype=x.dtype)
         joints = [torch.zeros_like(local[..., 0, :])]
