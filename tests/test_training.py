@@ -228,3 +228,42 @@ def test_the_controllers_loop_refuses_a_cache_without_an_import(tmp_path):
     config = TrackerConfig(motions="lib.npz", env_id=ENV_ID, controller_envs=1, controller_cache=str(tmp_path))
     with pytest.raises(FileNotFoundError, match=f"controller_cache {tmp_path}: no imported dataset"):
         controller_generator(config)
+
+
+def test_a_track_v1_policy_starts_a_run_that_observes_far_frames(tiny_run, tmp_path):
+    """A Track-v1 policy keeps its observation in its task tree, not in the top-level keys a Track-v0 policy has:
+    the check reads it from there, so such a policy can start a run with far frames, which it then observes."""
+    from hsn_sim.rl.train import ENV_ID, export_run
+
+    root, _, _ = tiny_run
+    config = TrackerConfig(
+        motions=str(root / "lib.npz"),
+        env_id=ENV_ID,
+        n_envs=2,
+        n_steps=64,
+        batch_size=64,
+        n_epochs=1,
+        net_arch=[32, 32],
+        timesteps=128,
+        checkpoint_every=128,
+        eval_every=128,
+        validation_clips=1,
+        log_folder=str(tmp_path / "runs"),
+    )
+    run = train_tracker(config, progress_bar=False)
+    start = export_run(run, tmp_path / "start", latest_checkpoint(run)[:2])
+    assert TrackerPolicy.load(start).far_frames == ()
+    def observing(**observation) -> TrackerConfig:
+        task = {**config.task, "observation": {**config.task["observation"], **observation}}
+        return TrackerConfig(**{**config.__dict__, "task": task, "init_from": str(start)})
+
+    wide = observing(far_frames=[6])
+    assert check_compatible(str(start), wide) is True
+    with pytest.raises(ValueError, match="trained with future_frames=2, this run has 3"):
+        check_compatible(str(start), observing(future_frames=3))
+    with pytest.raises(ValueError, match="far_frames=\\[6\\] and phase_obs=False are hsn_sim/Track-v0's"):
+        TrackerConfig(**{**config.__dict__, "far_frames": [6]})
+    wide_run = train_tracker(wide, progress_bar=False)
+    widened_policy = TrackerPolicy.load(export_run(wide_run, tmp_path / "wide", latest_checkpoint(wide_run)[:2]))
+    assert widened_policy.far_frames == (6,)
+    assert widened_policy.model.observation_space.shape[0] > TrackerPolicy.load(start).model.observation_space.shape[0]

@@ -137,8 +137,7 @@ def cmd_train_tracker(args) -> int:
         seed=args.seed,
         log_folder=str(log_folder),
         device=args.device,
-        phase_obs=args.phase,
-        far_frames=args.far_frames,
+        **({} if v1 else {"phase_obs": args.phase, "far_frames": args.far_frames}),  # Track-v1's: in its task, below
         **({"learning_rate": args.learning_rate} if args.learning_rate else {}),
         controller_envs=args.controller_envs or 0,
         controller_cache=str(cache),

@@ -79,7 +79,7 @@ def track_episodes(policy: TrackerPolicy, library: MotionLibrary, max_steps: int
         far_frames=policy.far_frames,
         termination_distance=SUCCESS_ERROR,
         failure_weighted=False,
-        phase_obs=bool(policy.meta.get("phase_obs", False)),
+        phase_obs=policy.phase_obs,
     )
     return [run_episode(env, policy, k, max_steps) for k in tqdm(range(len(library)), desc="tracking", disable=not progress)]
 

@@ -71,6 +71,11 @@ class TrackerPolicy:
         task = self.task
         return task.observation.far_frames if task else tuple(self.meta.get("far_frames", ()))
 
+    @property
+    def phase_obs(self) -> bool:
+        task = self.task
+        return task.observation.phase if task else bool(self.meta.get("phase_obs", False))
+
     def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
         return self.act_batch(np.asarray(obs)[None], deterministic)[0]
 

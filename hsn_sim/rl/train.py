@@ -92,8 +92,9 @@ class TrackerConfig:
     clip_range: float = 0.2
     log_std_init: float = -1.0
     net_arch: list[int] = field(default_factory=lambda: [512, 256])
+    # Track-v0's observation and termination (Track-v1's are in its task: task.observation, task.termination)
     future_frames: int = 2
-    far_frames: list[int] = field(default_factory=list)  # farther reference frames observed (Track-v0's far_frames)
+    far_frames: list[int] = field(default_factory=list)  # farther reference frames observed
     termination_distance: float = 0.3
     phase_obs: bool = False  # DeepMimic's one-clip mode: the clip's phase in the observation
     controller_envs: int = 0  # how many of the n_envs run the controller's loop (ControlTrack-v1 or -v0)
@@ -127,6 +128,12 @@ class TrackerConfig:
                     f"controller_envs {self.controller_envs}: Track-v1 keeps at least one batched env of n_envs={self.n_envs}"
                 )
             self.task = TrackingConfig.from_dict(self.task).to_dict() if self.task else TrackingConfig().to_dict()
+            if self.far_frames or self.phase_obs or self.future_frames != 2:
+                raise ValueError(
+                    f"{ENV_ID} observes what its task says (task.observation: future_frames, far_frames, phase); "
+                    f"future_frames={self.future_frames}, far_frames={self.far_frames} and phase_obs={self.phase_obs} "
+                    f"are {V0_ENV_ID}'s"
+                )
         if self.ray:
             from hsn_sim.rl.ray_env import require_ray
 
@@ -141,6 +148,14 @@ class TrackerConfig:
     def envs_total(self) -> int:
         """Environments the learner sees: n_envs, or n_envs of each of ray_workers."""
         return self.n_envs * (self.ray_workers if self.ray else 1)
+
+    @property
+    def observation(self) -> tuple[int, tuple[int, ...], bool]:
+        """What the policy observes: the next reference frames, the farther offsets and whether the phase."""
+        if self.env_id == ENV_ID:
+            o = self.tracking.observation
+            return o.future_frames, tuple(o.far_frames), o.phase
+        return self.future_frames, tuple(self.far_frames), self.phase_obs
 
     @property
     def run_prefix(self) -> str:
@@ -253,15 +268,15 @@ def check_compatible(policy_folder: str, config: TrackerConfig) -> bool:
     or, trained without far frames, a prefix of it; returns whether its observation is to be widened."""
     from hsn_sim.rl.policy import TrackerPolicy
 
-    meta = TrackerPolicy.load(policy_folder).meta
-    for key in ("future_frames", "phase_obs"):
-        if meta.get(key, False) != getattr(config, key):
-            raise ValueError(f"{policy_folder}: trained with {key}={meta.get(key)}, this run has {getattr(config, key)}")
-    far = list(meta.get("far_frames", []))
-    if far == config.far_frames:
+    policy = TrackerPolicy.load(policy_folder)
+    future, far, phase = config.observation
+    for key, value in (("future_frames", future), ("phase_obs", phase)):
+        if getattr(policy, key) != value:
+            raise ValueError(f"{policy_folder}: trained with {key}={getattr(policy, key)}, this run has {value}")
+    if policy.far_frames == far:
         return False
-    if far or config.phase_obs:  # widening appends the far frames' inputs: only a policy without any has them last
-        raise ValueError(f"{policy_folder}: trained with far_frames={far}, this run has {config.far_frames}")
+    if policy.far_frames or phase:  # widening appends the far frames' inputs: only a policy without any has them last
+        raise ValueError(f"{policy_folder}: trained with far_frames={list(policy.far_frames)}, this run has {list(far)}")
     return True
 
 
