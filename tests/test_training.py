@@ -253,6 +253,7 @@ def test_a_track_v1_policy_starts_a_run_that_observes_far_frames(tiny_run, tmp_p
     run = train_tracker(config, progress_bar=False)
     start = export_run(run, tmp_path / "start", latest_checkpoint(run)[:2])
     assert TrackerPolicy.load(start).far_frames == ()
+
     def observing(**observation) -> TrackerConfig:
         task = {**config.task, "observation": {**config.task["observation"], **observation}}
         return TrackerConfig(**{**config.__dict__, "task": task, "init_from": str(start)})
