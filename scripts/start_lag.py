@@ -51,19 +51,15 @@ def main(argv: list[str] | None = None):
     if not files:
         raise SystemExit(f"{args.folder}: no recordings (.npz); make them with hsn-sim eval tracker --save-folder")
     episodes = {f.name: episode_lag(Recording.load(f), args.threshold, args.frame) for f in files}
-    early = [
-        e
-        for e in episodes.values()
-        if e["first_frame_past_threshold"] is not None and e["first_frame_past_threshold"] < args.within
-    ]
-    failures = [e for e in episodes.values() if not e["success"]]
-    early_failures = [e for e in failures if e in early]
+    first = {n: e["first_frame_past_threshold"] for n, e in episodes.items()}
+    early = {n for n, t in first.items() if t is not None and t < args.within}
+    failures = {n for n, e in episodes.items() if not e["success"]}
     summary = {
         "episodes": len(episodes),
         "success_rate": float(np.mean([e["success"] for e in episodes.values()])),
         f"past_{args.threshold}_m_before_frame_{args.within}": len(early),
         "failures": len(failures),
-        "failures_past_it_early": len(early_failures),
+        "failures_past_it_early": len(early & failures),
         f"mean_along_heading_m_at_frame_{args.frame}": float(np.mean([e["along_heading_m"] for e in episodes.values()])),
     }
     for key, value in summary.items():

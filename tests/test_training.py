@@ -38,6 +38,26 @@ def tiny_run(mocap, tmp_path_factory):
     return root, config, run
 
 
+def tiny_v1_config(root, tmp_path, steps: int, **settings) -> TrackerConfig:
+    """A Track-v1 run on the tiny library of ``tiny_run`` that checkpoints and validates once, after ``steps``."""
+    from hsn_sim.rl.train import ENV_ID
+
+    return TrackerConfig(
+        motions=str(root / "lib.npz"),
+        env_id=ENV_ID,
+        n_steps=64,
+        batch_size=64,
+        n_epochs=1,
+        net_arch=[32, 32],
+        timesteps=steps,
+        checkpoint_every=steps,
+        eval_every=steps,
+        validation_clips=1,
+        log_folder=str(tmp_path / "runs"),
+        **settings,
+    )
+
+
 def test_run_folder_has_the_rl_zoo_layout(tiny_run):
     _, _, run = tiny_run
     assert run.name == "Track-v0_1" and run.parent.name == "ppo"
@@ -194,25 +214,11 @@ def test_fine_tuning_in_the_controller_loop(tiny_run, imported, tmp_path):
 def test_a_track_v1_run_with_environments_in_the_controllers_loop(tiny_run, imported, tmp_path):
     from stable_baselines3 import PPO
 
-    from hsn_sim.rl.train import ENV_ID, controller_generator, make_vec_env, start_sampler
+    from hsn_sim.rl.train import controller_generator, make_vec_env, start_sampler
 
     root, _, _ = tiny_run
-    config = TrackerConfig(
-        motions=str(root / "lib.npz"),
-        env_id=ENV_ID,
-        n_envs=3,
-        controller_envs=1,
-        controller_cache=str(imported[0]),
-        controller_excluded_styles=[],
-        n_steps=64,
-        batch_size=64,
-        n_epochs=1,
-        net_arch=[32, 32],
-        timesteps=192,
-        checkpoint_every=192,
-        eval_every=192,
-        validation_clips=1,
-        log_folder=str(tmp_path / "runs"),
+    config = tiny_v1_config(
+        root, tmp_path, 192, n_envs=3, controller_envs=1, controller_cache=str(imported[0]), controller_excluded_styles=[]
     )
     run = train_tracker(config, progress_bar=False)
     assert PPO.load(run / "Track-v1.zip").num_timesteps == 192
@@ -233,23 +239,10 @@ def test_the_controllers_loop_refuses_a_cache_without_an_import(tmp_path):
 def test_a_track_v1_policy_starts_a_run_that_observes_far_frames(tiny_run, tmp_path):
     """A Track-v1 policy keeps its observation in its task tree, not in the top-level keys a Track-v0 policy has:
     the check reads it from there, so such a policy can start a run with far frames, which it then observes."""
-    from hsn_sim.rl.train import ENV_ID, export_run
+    from hsn_sim.rl.train import export_run
 
     root, _, _ = tiny_run
-    config = TrackerConfig(
-        motions=str(root / "lib.npz"),
-        env_id=ENV_ID,
-        n_envs=2,
-        n_steps=64,
-        batch_size=64,
-        n_epochs=1,
-        net_arch=[32, 32],
-        timesteps=128,
-        checkpoint_every=128,
-        eval_every=128,
-        validation_clips=1,
-        log_folder=str(tmp_path / "runs"),
-    )
+    config = tiny_v1_config(root, tmp_path, 128, n_envs=2)
     run = train_tracker(config, progress_bar=False)
     start = export_run(run, tmp_path / "start", latest_checkpoint(run)[:2])
     assert TrackerPolicy.load(start).far_frames == ()
