@@ -261,3 +261,25 @@ def test_a_track_v1_policy_starts_a_run_that_observes_far_frames(tiny_run, tmp_p
     widened_policy = TrackerPolicy.load(export_run(wide_run, tmp_path / "wide", latest_checkpoint(wide_run)[:2]))
     assert widened_policy.far_frames == (6,)
     assert widened_policy.model.observation_space.shape[0] > TrackerPolicy.load(start).model.observation_space.shape[0]
+
+
+def test_act_batch_gives_sb3_predicts_actions():
+    """The shipped tracker's fast inference path against SB3's ``predict``: the same actions, bit for bit,
+    deterministic and sampled (same torch seed), on observations wide enough to hit the action bounds."""
+    import torch
+
+    from hsn_sim.paths import packaged_or_path
+
+    policy = TrackerPolicy.load(packaged_or_path("tracker"))
+    size = policy.model.observation_space.shape[0]
+    obs = (np.random.default_rng(0).normal(size=(64, size)) * np.geomspace(0.1, 1e3, 64)[:, None]).astype(np.float32)
+    normalized = policy.normalizer.normalize_obs(obs)
+    expected, _ = policy.model.predict(normalized, deterministic=True)
+    space = policy.model.action_space
+    assert np.any((expected == space.low) | (expected == space.high))  # the clipping is exercised
+    np.testing.assert_array_equal(policy.act_batch(obs), expected)
+    np.testing.assert_array_equal(policy.act(obs[3]), policy.model.predict(normalized[3], deterministic=True)[0])
+    torch.manual_seed(7)
+    sampled, _ = policy.model.predict(normalized, deterministic=False)
+    torch.manual_seed(7)
+    np.testing.assert_array_equal(policy.act_batch(obs, deterministic=False), sampled)

@@ -80,10 +80,22 @@ class TrackerPolicy:
         return self.act_batch(np.asarray(obs)[None], deterministic)[0]
 
     def act_batch(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
-        """Actions (n, 35) for observations (n, D)."""
+        """Actions (n, 35) for observations (n, D): what SB3's ``predict`` gives, without its per-call
+        set-up (it walks every module to set evaluation mode; :meth:`load` sets it once) and, when
+        deterministic, without building the action distribution (the mean is the action net's output):
+        0.2 ms a call instead of 0.6, a quarter of a controller step."""
+        import torch
+
         normalized = self.normalizer.normalize_obs(np.asarray(obs, dtype=np.float32))
-        action, _ = self.model.predict(normalized, deterministic=deterministic)
-        return action
+        policy, space = self.model.policy, self.model.action_space
+        with torch.no_grad():
+            x = torch.as_tensor(normalized, device=policy.device)
+            if deterministic:
+                latent = policy.mlp_extractor.forward_actor(policy.extract_features(x, policy.pi_features_extractor))
+                actions = policy.action_net(latent)
+            else:
+                actions = policy.get_distribution(x).get_actions(deterministic=False)
+        return np.clip(actions.cpu().numpy().reshape(-1, *space.shape), space.low, space.high)
 
     @classmethod
     def load(cls, folder: str | Path, device: str = "cpu") -> TrackerPolicy:
@@ -128,6 +140,11 @@ class TrackerPolicy:
         if model.observation_space.shape != (expected,) or normalizer.obs_rms.mean.shape != (expected,):
             raise ValueError(f"{folder}: observation size {model.observation_space.shape} does not match the layout ({expected})")
         normalizer.training = False
+        from stable_baselines3.common.distributions import DiagGaussianDistribution
+
+        if not isinstance(model.policy.action_dist, DiagGaussianDistribution):  # act_batch takes its mean as the action
+            raise ValueError(f"{folder}: a {type(model.policy.action_dist).__name__} policy; hsn_sim trains Gaussian ones")
+        model.policy.set_training_mode(False)  # for inference only: act_batch does not set it per call
         import mujoco
 
         trained = meta.get("packages", {}).get("mujoco")
