@@ -7,7 +7,9 @@ task:
     physics_hz: 120
   observation:
     future_frames: 2
-    far_frames: []
+    far_frames:
+    - 10
+    - 20
     phase: false
   reward:
     terms:
@@ -62,12 +64,12 @@ task:
     - 0.9
     - 1.1
   episode_seconds: 10.0
-timesteps: 300000000
+timesteps: 244000000
 n_envs: 64
 threads: 2
 seed: 0
 log_folder: runs
-learning_rate: 3.0e-05
+learning_rate: 2.44e-05
 target_kl: 0.1
 n_steps: 64
 batch_size: 2048
@@ -86,8 +88,9 @@ phase_obs: false
 controller_envs: 16
 controller_cache: hsn_sim
 controller_excluded_styles: []
+controller_style: random
 controller_termination: 0.5
-init_from: null
+init_from: exp_56M
 checkpoint_every: 1000000
 eval_every: 500000
 eval_episodes: 10
@@ -95,4 +98,3 @@ validation_clips: 64
 device: cpu
 ray: null
 ray_workers: 1
-controller_style: random
