@@ -8,7 +8,8 @@ Measures (one process; torch with one thread, as training runs):
     Humanoid-v5 the same way with the same network, and Track-v1's batched env with its training
     settings (TrackerConfig's defaults), split per env step into physics, env Python and learner.
 The references are the packaged clips (no data needed) unless --library is given.
-Usage: python scripts/bench_env.py [--library LIB.npz] [--n-envs 64] [--ppo-steps N] [--json out.json]
+  With --net-arch W1,W2 (repeatable), Track-v1's PPO again with those hidden widths.
+Usage: python scripts/bench_env.py [--library LIB.npz] [--n-envs 64] [--ppo-steps N] [--net-arch 1024,512] [--json out.json]
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import numpy as np
 import torch
 
 import hsn_sim  # noqa: F401
+from hsn_sim.commands.common import widths_arg
 from hsn_sim.envs.library import MotionLibrary
 from hsn_sim.envs.tracking import BatchedTrackingEnv, TrackingConfig
 from hsn_sim.envs.tracking.references import packaged_library
@@ -115,14 +117,14 @@ def ppo_v0_style(make, steps: int, net_arch) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def ppo_v1(library: MotionLibrary, n_envs: int, steps: int) -> dict:
-    """Track-v1's training settings (TrackerConfig's defaults) on the batched env."""
+def ppo_v1(library: MotionLibrary, n_envs: int, steps: int, net_arch: list[int] | None = None) -> dict:
+    """Track-v1's training settings (TrackerConfig's defaults, or another network) on the batched env."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from hsn_sim.rl.train import TrackerConfig
 
-    c = TrackerConfig(motions="", n_envs=n_envs)
+    c = TrackerConfig(motions="", n_envs=n_envs, **({"net_arch": net_arch} if net_arch else {}))
     inner = BatchedTrackingEnv(library, n_envs, c.tracking, threads=c.threads)
     inner.seed(0)
     physics = PhysicsClock(inner)
@@ -162,6 +164,13 @@ def main() -> None:
     parser.add_argument("--n-envs", type=int, default=64)
     parser.add_argument("--ppo-steps", type=int, default=32768)
     parser.add_argument("--json")
+    parser.add_argument(
+        "--net-arch",
+        type=widths_arg,
+        action="append",
+        default=[],
+        help="also Track-v1 PPO with these hidden widths, e.g. 1024,512",
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
     library = MotionLibrary.load(args.library) if args.library else packaged_library()
@@ -184,6 +193,8 @@ def main() -> None:
     out["ppo_ratio_track_over_humanoid_v5"] = out["ppo_steps_track_v0"] / out["ppo_steps_humanoid_v5"]
     out["ppo_track_v1_batched"] = ppo_v1(library, args.n_envs, args.ppo_steps * 4)
     out["ppo_ratio_v1_batched_over_v0"] = out["ppo_track_v1_batched"]["steps_per_s"] / out["ppo_steps_track_v0"]
+    for widths in args.net_arch:
+        out[f"ppo_track_v1_batched_{'-'.join(map(str, widths))}"] = ppo_v1(library, args.n_envs, args.ppo_steps * 4, widths)
     print(json.dumps(out, indent=1))
     if args.json:
         with open(args.json, "w") as f:

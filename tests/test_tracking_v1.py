@@ -438,6 +438,23 @@ def test_the_cli_resumes_a_loop_run_with_its_plans_styled(tmp_path, monkeypatch)
     assert config.controller_envs == 16 and config.controller_style == "random"
 
 
+def test_the_cli_sets_a_new_runs_network_and_refuses_to_change_a_runs(tmp_path, monkeypatch, capsys):
+    import hsn_sim.rl.train
+    from hsn_sim.cli import main
+
+    started = {}
+    monkeypatch.setattr(hsn_sim.rl.train, "train_tracker", lambda config, resume, timesteps: started.update(config=config))
+    lib = tmp_path / "lib.npz"
+    MotionLibrary.packaged().save(lib)
+    assert main(["train", "tracker", "--motions", str(lib), "--net-arch", "1024,512", "--log-folder", str(tmp_path)]) == 0
+    assert started["config"].net_arch == [1024, 512]
+    assert main(["train", "tracker", "--resume", str(tmp_path / "run"), "--net-arch", "1024,512"]) != 0
+    assert "a run keeps its network" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["train", "tracker", "--net-arch", "1024,0"])
+    assert "layer widths" in capsys.readouterr().err
+
+
 def test_restoring_a_saved_state_replays_exactly_and_forgets_later_warnings(library):
     from hsn_sim.envs.tracking.batch import TrackingBatch
 

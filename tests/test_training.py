@@ -263,6 +263,41 @@ def test_a_track_v1_policy_starts_a_run_that_observes_far_frames(tiny_run, tmp_p
     assert widened_policy.model.observation_space.shape[0] > TrackerPolicy.load(start).model.observation_space.shape[0]
 
 
+def test_a_policy_widened_in_its_hidden_layers_acts_and_values_as_before(tiny_run, tmp_path):
+    """--init-from a 32-32 policy with net_arch 48-40: the same actions and values on any observation, the
+    old weights in place and zeros from every new unit into an old one; fewer or narrower layers refused."""
+    import torch
+
+    from hsn_sim.rl.train import check_compatible, make_vec_env, widened
+
+    root, config, run = tiny_run
+    start = export_policy(
+        run / "Track-v0.zip", run / "vecnormalize.pkl", tmp_path / "start", {"future_frames": 2, "termination_distance": 0.3}
+    )
+    old = TrackerPolicy.load(start)
+    wide = TrackerConfig(**{**config.__dict__, "net_arch": [48, 40], "init_from": str(start)})
+    assert check_compatible(str(start), wide)
+    model, stats = widened(str(start), make_vec_env(MotionLibrary.load(root / "lib.npz"), wide, 0, 1), wide, tmp_path)
+    assert model.policy.net_arch == {"pi": [48, 40], "vf": [48, 40]}
+    assert np.array_equal(stats.obs_rms.mean, old.normalizer.obs_rms.mean)
+    first = model.policy.state_dict()["mlp_extractor.policy_net.2.weight"]
+    assert torch.equal(first[:32, :32], old.model.policy.state_dict()["mlp_extractor.policy_net.2.weight"])
+    assert not first[:32, 32:].any() and first[32:].abs().sum() > 0  # new units feed only new units
+    obs = np.random.default_rng(1).normal(size=(8, old.model.observation_space.shape[0])).astype(np.float32)
+    stats.training = False
+    acts, _ = model.predict(stats.normalize_obs(obs), deterministic=True)
+    old_acts, _ = old.model.predict(old.normalizer.normalize_obs(obs), deterministic=True)
+    assert np.allclose(acts, old_acts, atol=1e-5)
+    with torch.no_grad():
+        values = model.policy.predict_values(torch.as_tensor(stats.normalize_obs(obs)))
+        old_values = old.model.policy.predict_values(torch.as_tensor(old.normalizer.normalize_obs(obs)))
+    assert torch.allclose(values, old_values, atol=1e-5)
+    assert not check_compatible(str(start), TrackerConfig(**{**wide.__dict__, "net_arch": [32, 32]}))  # as it is
+    for arch in ([16, 32], [48, 40, 8]):
+        with pytest.raises(ValueError, match="none narrower"):
+            check_compatible(str(start), TrackerConfig(**{**wide.__dict__, "net_arch": arch}))
+
+
 def test_act_batch_gives_sb3_predicts_actions():
     """The shipped tracker's fast inference path against SB3's ``predict``: the same actions, bit for bit,
     deterministic and sampled (same torch seed), on observations wide enough to hit the action bounds."""

@@ -27,6 +27,16 @@ def offsets_arg(text: str) -> list[int]:
         raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of frame offsets such as 10,20") from None
 
 
+def widths_arg(text: str) -> list[int]:
+    try:
+        widths = [int(v) for v in text.split(",")]
+    except ValueError:
+        widths = []
+    if not widths or min(widths) < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of layer widths such as 1024,512")
+    return widths
+
+
 def check_device(device: str) -> None:
     import torch
 

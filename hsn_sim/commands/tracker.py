@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hsn_sim.commands.common import names_arg, offsets_arg
+from hsn_sim.commands.common import names_arg, offsets_arg, widths_arg
 from hsn_sim.controller.setup import excluded_styles_arg
 from hsn_sim.paths import CACHE_ENV, cache_dir
 
@@ -124,6 +124,8 @@ def cmd_train_tracker(args) -> int:
     v1 = args.env == "v1"
     if args.ray_workers and not args.ray:
         raise ValueError("--ray-workers needs --ray ADDRESS (or --ray local)")
+    if args.net_arch and args.resume:
+        raise ValueError("--net-arch: a run keeps its network; start a new run from its policy with --init-from and --net-arch")
     motions = args.motions or ("all" if v1 else "locomotion")
     eval_motions = args.eval_motions or motions
     config = TrackerConfig(
@@ -146,6 +148,7 @@ def cmd_train_tracker(args) -> int:
         ),
         controller_style=None if args.resume else args.controller_style or None,  # a resume's: _change_run_settings
         init_from=args.init_from,
+        **({"net_arch": args.net_arch} if args.net_arch else {}),
         **({"ray": args.ray, "ray_workers": args.ray_workers or 1} if args.ray else {}),
     )
     if v1 and (args.phase or args.far_frames):
@@ -367,6 +370,12 @@ def add_parsers(train, evaluate, export) -> None:
         "'random' as `hsn-sim demo --style` (with --resume, '' goes back to plans without it)",
     )
     p.add_argument("--init-from", help="exported policy folder to start from (fine-tuning; a new run with its own step count)")
+    p.add_argument(
+        "--net-arch",
+        type=widths_arg,
+        help="hidden layer widths of the policy and value networks, e.g. 1024,512 (default 512,256; a new run only: "
+        "with --init-from a narrower policy is widened, acting as before until training uses the new units)",
+    )
     p.add_argument(
         "--ray",
         metavar="ADDRESS",

@@ -265,7 +265,8 @@ def make_vec_env(library: MotionLibrary, config: TrackerConfig, seed: int, n: in
 
 def check_compatible(policy_folder: str, config: TrackerConfig) -> bool:
     """A policy to fine-tune must observe what this run's environments give it (and suit this installation),
-    or, trained without far frames, a prefix of it; returns whether its observation is to be widened."""
+    or, trained without far frames, a prefix of it, and have this run's number of hidden layers, none wider
+    than this run's; returns whether it is to be widened (its observation or its layers)."""
     from hsn_sim.rl.policy import TrackerPolicy
 
     policy = TrackerPolicy.load(policy_folder)
@@ -273,11 +274,17 @@ def check_compatible(policy_folder: str, config: TrackerConfig) -> bool:
     for key, value in (("future_frames", future), ("phase_obs", phase)):
         if getattr(policy, key) != value:
             raise ValueError(f"{policy_folder}: trained with {key}={getattr(policy, key)}, this run has {value}")
-    if policy.far_frames == far:
-        return False
-    if policy.far_frames or phase:  # widening appends the far frames' inputs: only a policy without any has them last
+    if policy.far_frames != far and (policy.far_frames or phase):
+        # widening appends the far frames' inputs: only a policy without any has them last
         raise ValueError(f"{policy_folder}: trained with far_frames={list(policy.far_frames)}, this run has {list(far)}")
-    return True
+    layers = policy.model.policy.net_arch  # {"pi": widths, "vf": widths}, as new_model makes it
+    for part, have in layers.items():
+        if len(have) != len(config.net_arch) or any(n > w for n, w in zip(have, config.net_arch, strict=True)):
+            raise ValueError(
+                f"{policy_folder}: its {part} layers are {list(have)}; this run's net_arch {list(config.net_arch)} must have "
+                "as many layers, none narrower (a policy is widened, never cut)"
+            )
+    return policy.far_frames != far or any(list(have) != list(config.net_arch) for have in layers.values())
 
 
 def new_model(envs, config: TrackerConfig, run: Path) -> PPO:
@@ -305,38 +312,46 @@ def new_model(envs, config: TrackerConfig, run: Path) -> PPO:
 
 
 def widened(policy_folder: str, envs, config: TrackerConfig, run: Path, warmup_steps: int = 4096) -> tuple[PPO, VecNormalize]:
-    """A new model and statistics for ``envs`` from a policy whose observation is a prefix of theirs: the
-    first layers' weights for the new inputs are zero (the policy and the value act exactly as before), and
-    the new inputs' normalisation starts from ``warmup_steps`` of the policy's own deterministic rollout in
-    ``envs`` (a far frame's differences to the simulation are many times a near frame's: normalised by the
-    near ones' statistics they would hit the clip bounds and their first updates would throw the policy)."""
+    """A new model and statistics for ``envs`` from a policy whose observation is a prefix of theirs and
+    whose hidden layers are at most as wide as ``config.net_arch``, that acts and values exactly as the
+    policy does: each layer keeps the old weights between old units, the weights into old units from new
+    inputs or new units are zero, and new units start as a new model's do (their output reaches nothing
+    old until training moves those zeros). New inputs' normalisation starts from ``warmup_steps`` of the
+    policy's own deterministic rollout in ``envs`` (a far frame's differences to the simulation are many
+    times a near frame's: normalised by the near ones' statistics they would hit the clip bounds and their
+    first updates would throw the policy)."""
     from hsn_sim.rl.policy import TrackerPolicy
 
     policy = TrackerPolicy.load(policy_folder, device=config.device)
     old, old_stats = policy.model, policy.normalizer
     n_old = old.observation_space.shape[0]
-    samples, obs = [], envs.reset()
-    for _ in range(max(warmup_steps // envs.num_envs, 1)):
-        action, _ = old.predict(old_stats.normalize_obs(obs[:, :n_old]), deterministic=True)
-        obs, _, _, _ = envs.step(action)
-        samples.append(obs[:, n_old:])
-    samples = np.concatenate(samples)
+    extra = envs.observation_space.shape[0] - n_old
+    samples = np.zeros((1, 0))
+    if extra:
+        samples, obs = [], envs.reset()
+        for _ in range(max(warmup_steps // envs.num_envs, 1)):
+            action, _ = old.predict(old_stats.normalize_obs(obs[:, :n_old]), deterministic=True)
+            obs, _, _, _ = envs.step(action)
+            samples.append(obs[:, n_old:])
+        samples = np.concatenate(samples)
     envs = VecNormalize(envs, norm_obs=True, norm_reward=False, gamma=config.gamma, clip_obs=old_stats.clip_obs)
-    n_new = envs.observation_space.shape[0]
     envs.obs_rms.mean = np.concatenate([old_stats.obs_rms.mean, samples.mean(axis=0)])
     envs.obs_rms.var = np.concatenate([old_stats.obs_rms.var, samples.var(axis=0)])
     envs.obs_rms.count = old_stats.obs_rms.count
     model = new_model(envs, config, run)
     state = model.policy.state_dict()
     for key, value in old.policy.state_dict().items():
-        if value.shape == state[key].shape:
-            state[key] = value
-        elif value.ndim == 2 and value.shape[1] == n_old:  # a first layer: old inputs first, the new ones at zero
-            state[key] = torch.cat([value, torch.zeros(value.shape[0], n_new - n_old)], dim=1)
-        else:
-            raise ValueError(
-                f"{policy_folder}: parameter {key} of shape {tuple(value.shape)} does not fit {tuple(state[key].shape)}"
-            )
+        fresh = state[key]
+        if value.ndim != fresh.ndim or any(o > f for o, f in zip(value.shape, fresh.shape, strict=True)):
+            raise ValueError(f"{policy_folder}: parameter {key} of shape {tuple(value.shape)} does not fit {tuple(fresh.shape)}")
+        if value.ndim == 2:  # (out, in): old units keep their weights, and nothing new feeds them
+            fresh[: value.shape[0]] = 0.0
+            fresh[: value.shape[0], : value.shape[1]] = value
+        elif value.shape == fresh.shape:
+            fresh = value
+        else:  # a bias: the old units' values, the new units' as a new model starts them
+            fresh[: value.shape[0]] = value
+        state[key] = fresh
     model.policy.load_state_dict(state)
     return model, envs
 
