@@ -325,9 +325,8 @@ def widened(policy_folder: str, envs, config: TrackerConfig, run: Path, warmup_s
     policy = TrackerPolicy.load(policy_folder, device=config.device)
     old, old_stats = policy.model, policy.normalizer
     n_old = old.observation_space.shape[0]
-    extra = envs.observation_space.shape[0] - n_old
     samples = np.zeros((1, 0))
-    if extra:
+    if envs.observation_space.shape[0] > n_old:
         samples, obs = [], envs.reset()
         for _ in range(max(warmup_steps // envs.num_envs, 1)):
             action, _ = old.predict(old_stats.normalize_obs(obs[:, :n_old]), deterministic=True)
@@ -347,11 +346,8 @@ def widened(policy_folder: str, envs, config: TrackerConfig, run: Path, warmup_s
         if value.ndim == 2:  # (out, in): old units keep their weights, and nothing new feeds them
             fresh[: value.shape[0]] = 0.0
             fresh[: value.shape[0], : value.shape[1]] = value
-        elif value.shape == fresh.shape:
-            fresh = value
-        else:  # a bias: the old units' values, the new units' as a new model starts them
+        else:  # a bias or log std: the old units' values, the new units' as a new model starts them
             fresh[: value.shape[0]] = value
-        state[key] = fresh
     model.policy.load_state_dict(state)
     return model, envs
 
