@@ -1,4 +1,4 @@
-motions: v1_train_ctrl40_runs4_restyled_kf.npz
+motions: v1_train_ctrl40_runs4_restyled_kf5.npz
 eval_motions: v1_validation.npz
 env_id: hsn_sim/Track-v1
 task:
