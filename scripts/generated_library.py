@@ -18,7 +18,10 @@ Rejected sequences are listed.
 With --restyle (and --per-style K) the windows come from every style and are restyled by the pretrained
 style model into each style in turn, as the controller's plans are with ``--style LABEL``.
 
-Usage: python scripts/generated_library.py -o gen.npz [--per-style 10 [--restyle] | --sequences 60] [--set train]
+With --packaged the bank is the packaged walks (no imported data needed): the controller's bank and
+standing pose when nothing is imported, its stop going into the model's ``stand`` keyframe.
+
+Usage: python scripts/generated_library.py -o gen.npz [--per-style 10 [--restyle] | --sequences 60 [--packaged]] [--set train]
        [--seconds 10] [--controller [--hold 3]] [--merge real.npz --share 0.3]
 """
 
@@ -35,11 +38,12 @@ from hsn_sim.controller.buffer import ReferenceBuffer
 from hsn_sim.controller.goals import GoalQueue
 from hsn_sim.controller.planner import Planner
 from hsn_sim.data.dataset import WALKS, Dataset
+from hsn_sim.data.packaged import PACKAGED_CLIPS
 from hsn_sim.envs.library import CLIP_FIELDS, Clip, MotionLibrary
 from hsn_sim.envs.tracking.references import check_reference, velocity_jump_percentile
 from hsn_sim.generator.hierarchical import HierarchicalGenerator
 from hsn_sim.generator.interp import default_interp_model
-from hsn_sim.generator.search import MemoryBank
+from hsn_sim.generator.search import MemoryBank, packaged_bank
 from hsn_sim.motion import facing_directions
 from hsn_sim.paths import cache_dir
 from hsn_sim.rl.libraries import tracker_set
@@ -117,16 +121,24 @@ def main() -> None:
         "controller's --style plans), instead of each style's own windows",
     )
     parser.add_argument("--cache", default=str(cache_dir()))
+    parser.add_argument(
+        "--packaged", action="store_true", help="the packaged walks as the bank, as the controller's with nothing imported"
+    )
     args = parser.parse_args()
     if args.restyle and not args.per_style:
         parser.error("--restyle makes K sequences per style: give --per-style K")
+    if args.packaged and (args.restyle or args.per_style):
+        parser.error("--packaged has no styles: give --sequences N")
     torch.set_num_threads(1)
-    dataset = Dataset.load(args.cache)
     interp = default_interp_model(args.interp)
     rng = np.random.default_rng(args.seed)
     frames = int(round(args.seconds * 30)) if args.seconds else None
     kind = ("controller" if args.controller else "walks") + ("-restyled" if args.restyle else "")
-    per_style = banks(dataset, args.set, bool(args.per_style))
+    if args.packaged:
+        kind, per_style = kind + "-packaged", {"all": packaged_bank(contents=tuple(c for c in WALKS if c in PACKAGED_CLIPS))}
+    else:
+        dataset = Dataset.load(args.cache)
+        per_style = banks(dataset, args.set, bool(args.per_style))
     if args.restyle:
         from hsn_sim.generator.style import default_style_model
 
@@ -138,7 +150,7 @@ def main() -> None:
     for style, generator, restyled in plans:
         bank = generator.bank
         for k in range(args.per_style or args.sequences):
-            name = f"generated/{args.set}/{kind}/seed{args.seed}/{style}/{k}"  # unique across merged libraries
+            name = f"generated/{'packaged' if args.packaged else args.set}/{kind}/seed{args.seed}/{style}/{k}"  # unique across merged libraries
             if args.controller:
                 clip = controller_sequence(generator, rng, frames, args.hold, restyled)
                 planned.append(dataclasses.replace(clip, name=name))
