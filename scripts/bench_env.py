@@ -9,7 +9,11 @@ Measures (one process; torch with one thread, as training runs):
     settings (TrackerConfig's defaults), split per env step into physics, env Python and learner.
 The references are the packaged clips (no data needed) unless --library is given.
   With --net-arch W1,W2 (repeatable), Track-v1's PPO again with those hidden widths.
-Usage: python scripts/bench_env.py [--library LIB.npz] [--n-envs 64] [--ppo-steps N] [--net-arch 1024,512] [--json out.json]
+  With --loop N, N ControlTrack-v1 environments (the controller's loop, as training runs them: the
+    cache's memory bank, each plan through the style model in a random style, zero actions) stepped
+    as DummyVecEnv, split per env step into the tracking env's step, the planner and the rest.
+Usage: python scripts/bench_env.py [--library LIB.npz] [--n-envs 64] [--ppo-steps N] [--net-arch 1024,512] [--loop 16]
+       [--json out.json]
 """
 
 from __future__ import annotations
@@ -158,6 +162,53 @@ def ppo_v1(library: MotionLibrary, n_envs: int, steps: int, net_arch: list[int] 
     }
 
 
+class MethodClock:
+    """Wall time spent in a method of a class, every instance's calls together."""
+
+    def __init__(self, cls, name: str):
+        self.seconds = 0.0
+        original = getattr(cls, name)
+
+        def timed(*a, **k):
+            t = time.perf_counter()
+            out = original(*a, **k)
+            self.seconds += time.perf_counter() - t
+            return out
+
+        setattr(cls, name, timed)
+
+
+def loop_rate(n_envs: int, steps: int) -> dict:
+    """ControlTrack-v1 x ``n_envs`` on DummyVecEnv with zero actions (PD on the controller's reference)."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from hsn_sim.controller.env import control_track_v1
+    from hsn_sim.controller.loop import Controller
+    from hsn_sim.controller.setup import controller_generator
+    from hsn_sim.envs.tracking.env import TrackingEnv
+    from hsn_sim.generator.style import default_style_model
+    from hsn_sim.paths import cache_dir
+
+    generator = controller_generator(cache_dir(), default_style_model())
+    venv = DummyVecEnv([lambda: control_track_v1(generator, TrackingConfig(), style="random")] * n_envs)
+    venv.seed(0)
+    venv.reset()
+    tracking, planning = MethodClock(TrackingEnv, "step"), MethodClock(Controller, "_fill")
+    batches = max(steps // n_envs, 1)
+    start = time.perf_counter()
+    for _ in range(batches):
+        venv.step(np.zeros((n_envs, 35), dtype=np.float32))
+    total = time.perf_counter() - start
+    env_steps = batches * n_envs
+    return {
+        "n_envs": n_envs,
+        "steps_per_s": env_steps / total,
+        "tracking_env_us_per_step": tracking.seconds / env_steps * 1e6,
+        "planning_us_per_step": planning.seconds / env_steps * 1e6,
+        "rest_us_per_step": (total - tracking.seconds - planning.seconds) / env_steps * 1e6,
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--library", help="MotionLibrary .npz (default: the packaged clips)")
@@ -171,6 +222,7 @@ def main() -> None:
         default=[],
         help="also Track-v1 PPO with these hidden widths, e.g. 1024,512",
     )
+    parser.add_argument("--loop", type=int, metavar="N", help="also N environments of the controller's loop")
     args = parser.parse_args()
     torch.set_num_threads(1)
     library = MotionLibrary.load(args.library) if args.library else packaged_library()
@@ -195,6 +247,8 @@ def main() -> None:
     out["ppo_ratio_v1_batched_over_v0"] = out["ppo_track_v1_batched"]["steps_per_s"] / out["ppo_steps_track_v0"]
     for widths in args.net_arch:
         out[f"ppo_track_v1_batched_{'-'.join(map(str, widths))}"] = ppo_v1(library, args.n_envs, args.ppo_steps * 4, widths)
+    if args.loop:
+        out["control_track_v1_loop"] = loop_rate(args.loop, 4096)
     print(json.dumps(out, indent=1))
     if args.json:
         with open(args.json, "w") as f:
