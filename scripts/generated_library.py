@@ -107,7 +107,7 @@ def main() -> None:
     parser.add_argument("--real", help="real library whose velocity changes bound the joins (default: the sequences' bank clips)")
     parser.add_argument("--jump-margin", type=float, default=1.0)
     parser.add_argument("--merge", help="an existing library to merge with")
-    parser.add_argument("--share", type=float, default=0.3, help="sampling share of the generated clips after merging")
+    parser.add_argument("--share", type=float, default=0.3, help="weight share of the generated clips after merging")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--interp", default="interp10", help="pretrained interpolator: interp (N = 40) or interp10 (the controller's)"

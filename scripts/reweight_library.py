@@ -1,6 +1,8 @@
 """Change how often a tracker library's clips are sampled: multiply the weights of the clips whose names
-contain a pattern, e.g. to train more on a content that fails (weights are per clip; a failure-weighted
-sampler then adds to them).
+contain a pattern, e.g. to train more on a content that fails. Weights are per clip and set the
+sampler's weight-proportional part of the episode starts (``uniform_share``, 30 % by default); the
+rest follows the 1 s bins' failure rates whatever the weights, except that a clip of weight 0 is
+never started. The share printed is of the weights, not of the starts.
 
     python scripts/reweight_library.py LIB.npz -o OUT.npz --scale _run_=4 --scale _walk-back_=3
 """
@@ -34,7 +36,7 @@ def main(argv: list[str] | None = None) -> int:
     before, after = library.weights / library.weights.sum(), out.weights / out.weights.sum()
     for pattern, factor in args.scale:
         hits = library.named(pattern)
-        print(f"{pattern!r} x{factor:g}: {hits.sum()} clips, sampling share {before[hits].sum():.3f} -> {after[hits].sum():.3f}")
+        print(f"{pattern!r} x{factor:g}: {hits.sum()} clips, weight share {before[hits].sum():.3f} -> {after[hits].sum():.3f}")
     out.save(args.output)
     print(f"wrote {args.output}")
     return 0

@@ -36,7 +36,7 @@ def test_the_script_writes_the_reweighted_library(library, tmp_path, capsys):
     spec.loader.exec_module(script)
     library.save(tmp_path / "lib.npz")
     assert script.main([str(tmp_path / "lib.npz"), "-o", str(tmp_path / "out.npz"), "--scale", "run=3"]) == 0
-    assert "5 clips, sampling share 0.500 -> 0.750" in capsys.readouterr().out
+    assert "5 clips, weight share 0.500 -> 0.750" in capsys.readouterr().out
     np.testing.assert_array_equal(
         MotionLibrary.load(tmp_path / "out.npz").weights, [3.0 if "run" in c.name else 1.0 for c in library.clips]
     )

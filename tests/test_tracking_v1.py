@@ -236,6 +236,28 @@ def test_start_sampler_follows_failures_with_a_uniform_floor(library):
     assert in_bin == pytest.approx(p[b], abs=0.03)
 
 
+def test_a_clip_of_weight_zero_never_starts_an_episode_whatever_its_failures(library):
+    config = SamplingConfig(uniform_share=0.25, preceding_weight=0.5)
+    old = StartSampler(ReferenceBank(library, 30), config, 30)
+    old.record([(1, 0, 95, True), (2, 0, 40, True)])
+    weights = np.ones(len(library))
+    weights[1] = 0.0  # clip 1 left out by its weight; its failure stays in the statistics
+    new = StartSampler(ReferenceBank(MotionLibrary(library.clips, weights), 30), config, 30)
+    assert new.load_state(old.state(named=True)) == len(library)
+    p = new.probabilities()
+    ones = slice(new.clip_first_bin[1], new.clip_last_bin[1] + 1)
+    assert new.failures[ones].sum() > 0 and not p[ones].any()
+    b = new.clip_first_bin[2] + 1  # clip 2 failed at frame 40: its bin 1, attempted with bin 0
+    score = np.zeros(len(new))
+    score[b], score[b - 1] = 1.0 / 2.0, 0.5 / 2.0
+    assert np.allclose(p, 0.25 * new.base + 0.75 * score / score.sum())
+    rng = np.random.default_rng(0)
+    assert all(new.sample(rng)[0] != 1 for _ in range(2000))
+    only = StartSampler(ReferenceBank(MotionLibrary(library.clips, weights), 30), config, 30)
+    only.record([(1, 0, 95, True)])  # the only failures are a weightless clip's: the base alone
+    assert np.allclose(only.probabilities(), only.base)
+
+
 def test_a_sampler_of_another_library_takes_over_the_statistics_of_the_clips_both_hold(library):
     config = SamplingConfig(uniform_share=0.25, preceding_weight=0.5)
     old = StartSampler(ReferenceBank(library, 30), config, 30)
