@@ -37,13 +37,13 @@ from hsn_sim.controller import scenario_goals
 from hsn_sim.controller.buffer import ReferenceBuffer
 from hsn_sim.controller.goals import GoalQueue
 from hsn_sim.controller.planner import Planner
+from hsn_sim.controller.setup import demo_bank
 from hsn_sim.data.dataset import WALKS, Dataset
-from hsn_sim.data.packaged import PACKAGED_CLIPS
 from hsn_sim.envs.library import CLIP_FIELDS, Clip, MotionLibrary
 from hsn_sim.envs.tracking.references import check_reference, velocity_jump_percentile
 from hsn_sim.generator.hierarchical import HierarchicalGenerator
 from hsn_sim.generator.interp import default_interp_model
-from hsn_sim.generator.search import MemoryBank, packaged_bank
+from hsn_sim.generator.search import MemoryBank
 from hsn_sim.motion import facing_directions
 from hsn_sim.paths import cache_dir
 from hsn_sim.rl.libraries import tracker_set
@@ -135,7 +135,7 @@ def main() -> None:
     frames = int(round(args.seconds * 30)) if args.seconds else None
     kind = ("controller" if args.controller else "walks") + ("-restyled" if args.restyle else "")
     if args.packaged:
-        kind, per_style = kind + "-packaged", {"all": packaged_bank(contents=tuple(c for c in WALKS if c in PACKAGED_CLIPS))}
+        kind, per_style = kind + "-packaged", {"all": demo_bank(None)}
     else:
         dataset = Dataset.load(args.cache)
         per_style = banks(dataset, args.set, bool(args.per_style))

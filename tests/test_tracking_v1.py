@@ -20,7 +20,12 @@ from hsn_sim.envs.tracking.references import held, packaged_library, standing_po
 from hsn_sim.envs.tracking.state import RefFrame, SimState
 
 FIXED = TrackingConfig(sampling=SamplingConfig(adaptive=False))  # each single env keeps its own statistics
-NO_LOOP_CHANGE = {"controller_envs": None, "controller_exclude_styles": None, "controller_style": None}  # left out
+NO_LOOP_CHANGE = {
+    "controller_envs": None,
+    "controller_exclude_styles": None,
+    "controller_style": None,
+    "controller_packaged_envs": None,
+}
 
 
 @pytest.fixture(scope="module")
@@ -429,17 +434,42 @@ def test_a_resume_goes_on_with_environments_in_the_controllers_loop(tmp_path):
     (run / "config.yml").write_text(yaml.safe_dump(saved))
     args = argparse.Namespace(
         motions=None, eval_motions=None, learning_rate=None, task=None, ray=None, ray_workers=None,
-        controller_envs=2, controller_exclude_styles=(), controller_style="random",
+        controller_envs=2, controller_exclude_styles=(), controller_style="random", controller_packaged_envs=1,
     )  # fmt: skip
     _change_run_settings(run, args, tmp_path, tmp_path / "cache")
     config = saved_config(run, None)
     assert config.controller_envs == 2 and config.controller_excluded_styles == [] and config.controller_style == "random"
+    assert config.controller_packaged_envs == 1
     assert config.controller_cache == str(tmp_path / "cache")
     assert "'controller_envs': 2" in (run / "changes.log").read_text()
     with pytest.raises(ValueError, match="at least one batched env of n_envs=64"):
         TrackerConfig(motions="", controller_envs=64)
     with pytest.raises(ValueError, match="give controller_envs too"):
         TrackerConfig(motions="", controller_style="random")
+    with pytest.raises(ValueError, match="controller_packaged_envs must be between 0 and controller_envs=2, got 3"):
+        TrackerConfig(motions="", controller_envs=2, controller_packaged_envs=3)
+
+
+def test_loop_environments_on_the_packaged_walks_plan_as_the_controller_does_with_nothing_imported(library):
+    from hsn_sim.controller.setup import demo_bank
+    from hsn_sim.rl.train import TrackerConfig, make_vec_env
+
+    config = TrackerConfig(motions="", n_envs=4, n_steps=512, controller_envs=2, controller_packaged_envs=2)
+    venv = make_vec_env(library, config, 0, 4, 2, generator=None)  # no imported bank needed: every loop env is packaged
+    batched, loop = venv.venv.parts
+    assert (batched.num_envs, loop.num_envs) == (2, 2)
+    bank = demo_bank(None)
+    for env in loop.envs:
+        inner = env.unwrapped
+        assert inner.style is None and len(inner.generator.bank) == len(bank) == 351
+        assert {c.group for c in inner.generator.bank.dataset.clips} == {"pybullet"}
+    obs = venv.reset()
+    obs, _, _, _ = venv.step(np.zeros((4, 35), dtype=np.float32))
+    assert obs.shape == (4, venv.observation_space.shape[0]) and np.isfinite(obs).all()
+    from hsn_sim.generator.search import packaged_bank
+
+    with pytest.raises(ValueError, match="none of the contents \\['dance'\\] is packaged"):
+        packaged_bank(contents=("dance",))  # not the packaged clips instead
 
 
 def test_the_cli_resumes_a_loop_run_with_its_plans_styled(tmp_path, monkeypatch):

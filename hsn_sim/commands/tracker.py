@@ -107,6 +107,8 @@ def _change_run_settings(run: Path, args, log_folder: Path, cache: Path) -> None
         changed["controller_excluded_styles"] = list(args.controller_exclude_styles)
     if args.controller_style is not None:
         changed["controller_style"] = args.controller_style or None  # '': plans without the style model
+    if args.controller_packaged_envs is not None:
+        changed["controller_packaged_envs"] = args.controller_packaged_envs
     (run / "config.yml").write_text(yaml.safe_dump({**saved, **changed}, sort_keys=False))
     logged = {**changed, **({"task": differences} if args.task else {})}
     with open(run / "changes.log", "a") as f:
@@ -147,6 +149,7 @@ def cmd_train_tracker(args) -> int:
             {} if args.controller_exclude_styles is None else {"controller_excluded_styles": list(args.controller_exclude_styles)}
         ),
         controller_style=None if args.resume else args.controller_style or None,  # a resume's: _change_run_settings
+        controller_packaged_envs=0 if args.resume else args.controller_packaged_envs or 0,
         init_from=args.init_from,
         **({"net_arch": args.net_arch} if args.net_arch else {}),
         **({"ray": args.ray, "ray_workers": args.ray_workers or 1} if args.ray else {}),
@@ -171,7 +174,7 @@ def cmd_train_tracker(args) -> int:
         eval_path = _library_path(args.eval_motions, "held_out", log_folder, cache) if args.eval_motions else None
         resume = str(run_from_policy(Path(resume), log_folder, motions_path, eval_path, str(cache)))
     changes = (args.motions, args.eval_motions, args.learning_rate, args.task, args.ray)
-    loop_changes = (args.controller_envs, args.controller_exclude_styles, args.controller_style)
+    loop_changes = (args.controller_envs, args.controller_exclude_styles, args.controller_style, args.controller_packaged_envs)
     if resume and (any(changes) or any(c is not None for c in loop_changes)):
         _change_run_settings(Path(resume), args, log_folder, cache)
     run = train_tracker(config, resume=resume, timesteps=args.timesteps)
@@ -368,6 +371,12 @@ def add_parsers(train, evaluate, export) -> None:
         "--controller-style",
         help="with --controller-envs (Track-v1): the loop's plans pass through the style model, in this style label or "
         "'random' as `hsn-sim demo --style` (with --resume, '' goes back to plans without it)",
+    )
+    p.add_argument(
+        "--controller-packaged-envs",
+        type=int,
+        help="with --controller-envs (Track-v1): how many of them plan on the packaged walks, as the controller does with "
+        "nothing imported (their stop goes into the model's keyframe), without a style",
     )
     p.add_argument("--init-from", help="exported policy folder to start from (fine-tuning; a new run with its own step count)")
     p.add_argument(

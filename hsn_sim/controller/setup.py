@@ -11,16 +11,19 @@ CONTROLLER_INTERP = "interp10"  # short transitions: a tracker stalls in the 40-
 CONTROLLER_POLICY = "tracker"
 
 
-def demo_bank(cache: Path, excluded_styles: tuple[str, ...] = ()):
+def demo_bank(cache: Path | None, excluded_styles: tuple[str, ...] = ()):
     """The controller's memory bank: the walks of the cache's training split in every style, or without
-    ``excluded_styles`` (style label prefixes), or, with nothing imported, the packaged walk."""
+    ``excluded_styles`` (style label prefixes), or, with nothing imported (or ``cache`` None, whatever is
+    imported), the packaged walk."""
     from hsn_sim.data.dataset import WALKS
-    from hsn_sim.generator.search import cache_bank
+    from hsn_sim.generator.search import cache_bank, packaged_bank
 
+    if cache is None:
+        return packaged_bank(contents=WALKS)
     return cache_bank(cache, "train", contents=WALKS, exclude_styles=excluded_styles)
 
 
-def controller_generator(cache: Path, style_model=None, excluded_styles: tuple[str, ...] = ()):
+def controller_generator(cache: Path | None, style_model=None, excluded_styles: tuple[str, ...] = ()):
     """The controller's generator: :func:`demo_bank` and the short-transition interpolator."""
     from hsn_sim.generator.hierarchical import HierarchicalGenerator
     from hsn_sim.generator.interp import default_interp_model

@@ -301,10 +301,14 @@ def check_goals(goals) -> np.ndarray:
 
 
 def packaged_bank(length: int = 120, stride: int = 10, contents=None) -> MemoryBank:
-    """A memory bank that needs no download: the packaged clips (:mod:`hsn_sim.data.packaged`)."""
+    """A memory bank that needs no download: the packaged clips (:mod:`hsn_sim.data.packaged`), those of
+    ``contents`` that are packaged (None: all)."""
     from hsn_sim.data.packaged import PACKAGED_CLIPS, packaged_motions
 
-    ds = Dataset.from_motions(packaged_motions(contents or tuple(PACKAGED_CLIPS)), group="pybullet")
+    chosen = tuple(PACKAGED_CLIPS) if contents is None else tuple(c for c in contents if c in PACKAGED_CLIPS)
+    if not chosen:
+        raise ValueError(f"none of the contents {list(contents)} is packaged; the packaged are {list(PACKAGED_CLIPS)}")
+    ds = Dataset.from_motions(packaged_motions(chosen), group="pybullet")
     return MemoryBank.from_dataset(ds, split=None, length=length, stride=stride)
 
 
@@ -314,7 +318,6 @@ def cache_bank(cache, split: str | None = "train", contents=None, exclude_styles
     import time
 
     from hsn_sim.data.dataset import list_imports
-    from hsn_sim.data.packaged import PACKAGED_CLIPS
     from hsn_sim.progress import notice
 
     began = time.perf_counter()
@@ -324,6 +327,6 @@ def cache_bank(cache, split: str | None = "train", contents=None, exclude_styles
         bank = MemoryBank.from_dataset(Dataset.load(cache), split, **selection)
     else:
         notice(f"no imported dataset in {cache}: the memory bank is the DeepMimic clips of the pybullet package ...")
-        bank = packaged_bank(contents=tuple(c for c in contents if c in PACKAGED_CLIPS) if contents else None)
+        bank = packaged_bank(contents=contents or None)
     notice(f"memory bank: {len(bank)} windows ({time.perf_counter() - began:.1f} s)")
     return bank

@@ -101,6 +101,9 @@ class TrackerConfig:
     controller_cache: str | None = None  # dataset cache whose training-split walks make their memory bank
     controller_excluded_styles: list[str] | None = None  # style prefixes left out of that bank (None: none)
     controller_style: str | None = None  # Track-v1: the loop's plans through the style model (a label or 'random')
+    # Track-v1: of the controller_envs, how many plan on the packaged walks, as the controller does with nothing
+    # imported (their stop goes into the model's keyframe), without a style
+    controller_packaged_envs: int = 0
     controller_termination: float = 0.5  # m of mean body error that ends an episode in the loop
     init_from: str | None = None  # exported policy folder a new run starts from
     checkpoint_every: int = 1_000_000
@@ -123,6 +126,11 @@ class TrackerConfig:
         if self.env_id == ENV_ID:
             if self.controller_style is not None and not self.controller_envs:
                 raise ValueError("controller_style styles the controller's loop: give controller_envs too")
+            if not 0 <= self.controller_packaged_envs <= self.controller_envs:
+                raise ValueError(
+                    f"controller_packaged_envs must be between 0 and controller_envs={self.controller_envs}, "
+                    f"got {self.controller_packaged_envs}"
+                )
             if self.controller_envs >= self.n_envs:
                 raise ValueError(
                     f"controller_envs {self.controller_envs}: Track-v1 keeps at least one batched env of n_envs={self.n_envs}"
@@ -227,18 +235,13 @@ def controller_generator(config: TrackerConfig):
     return generator_on(cache, style_model, tuple(config.controller_excluded_styles or ()))
 
 
-def make_loop_envs(generator, config: TrackerConfig, seed: int, n: int) -> DummyVecEnv:
+def make_loop_envs(generator, config: TrackerConfig, seed: int, n: int, style: str | None = None) -> DummyVecEnv:
     """n Track-v1 environments in the controller's loop, in the run's task (its perturbations included)."""
     from hsn_sim.controller.env import control_track_v1
 
     task = config.tracking
     loop = DummyVecEnv(
-        [
-            lambda: control_track_v1(
-                generator, task, termination_distance=config.controller_termination, style=config.controller_style
-            )
-        ]
-        * n
+        [lambda: control_track_v1(generator, task, termination_distance=config.controller_termination, style=style)] * n
     )
     loop.seed(seed)
     return loop
@@ -254,7 +257,15 @@ def make_vec_env(library: MotionLibrary, config: TrackerConfig, seed: int, n: in
         env = BatchedTrackingEnv(library, n - controller_envs, config.tracking, threads=config.threads)
         env.seed(seed)
         if controller_envs:
-            env = ConcatVecEnv([env, make_loop_envs(generator, config, seed + n - controller_envs, controller_envs)])
+            packaged, parts = min(config.controller_packaged_envs, controller_envs), [env]
+            if controller_envs > packaged:  # on the run's memory bank
+                first = seed + n - controller_envs
+                parts.append(make_loop_envs(generator, config, first, controller_envs - packaged, config.controller_style))
+            if packaged:  # on the packaged walks, as the controller plans with nothing imported
+                from hsn_sim.controller.setup import controller_generator as generator_on
+
+                parts.append(make_loop_envs(generator_on(None), config, seed + n - packaged, packaged))
+            env = ConcatVecEnv(parts)
         return VecMonitor(env, info_keywords=("fell",))
     thunks = [
         make_controller_env(generator, config, seed + k) if k >= n - controller_envs else make_env(library, config, seed + k)
