@@ -55,28 +55,15 @@ def env_rate(env: gym.Env, steps: int = 3000) -> float:
     return steps / (time.perf_counter() - start)
 
 
-class PhysicsClock:
-    """Wall time the batched env spends in its physics (the thread pool's work, seen from the caller)."""
+class Clock:
+    """Wall time spent in the methods ``names`` of ``owner``: an object (its calls) or a class (every
+    instance's calls), e.g. a batched env's ``run_physics`` (the thread pool's work, seen from the caller)
+    or a VecEnv's ``step_wait`` and ``reset`` (everything but the learner)."""
 
-    def __init__(self, venv: BatchedTrackingEnv):
+    def __init__(self, owner, *names: str):
         self.seconds = 0.0
-        original = venv.batch.run_physics
-
-        def timed():
-            t = time.perf_counter()
-            original()
-            self.seconds += time.perf_counter() - t
-
-        venv.batch.run_physics = timed
-
-
-class EnvClock:
-    """Wall time spent inside step_wait / reset of a VecEnv (everything but the learner)."""
-
-    def __init__(self, venv):
-        self.seconds = 0.0
-        for name in ("step_wait", "reset"):
-            original = getattr(venv, name)
+        for name in names:
+            original = getattr(owner, name)
 
             def timed(*a, original=original, **k):
                 t = time.perf_counter()
@@ -84,14 +71,14 @@ class EnvClock:
                 self.seconds += time.perf_counter() - t
                 return out
 
-            setattr(venv, name, timed)
+            setattr(owner, name, timed)
 
 
 def batched_rate(library: MotionLibrary, n_envs: int, steps: int) -> dict:
     venv = BatchedTrackingEnv(library, n_envs, TrackingConfig(), threads=2)
     venv.seed(0)
     venv.reset()
-    clock = PhysicsClock(venv)
+    clock = Clock(venv.batch, "run_physics")
     rng = np.random.default_rng(0)
     batches = max(steps // n_envs, 1)
     start = time.perf_counter()
@@ -131,8 +118,8 @@ def ppo_v1(library: MotionLibrary, n_envs: int, steps: int, net_arch: list[int] 
     c = TrackerConfig(motions="", n_envs=n_envs, **({"net_arch": net_arch} if net_arch else {}))
     inner = BatchedTrackingEnv(library, n_envs, c.tracking, threads=c.threads)
     inner.seed(0)
-    physics = PhysicsClock(inner)
-    env = EnvClock(inner)
+    physics = Clock(inner.batch, "run_physics")
+    env = Clock(inner, "step_wait", "reset")
     venv = VecNormalize(VecMonitor(inner), norm_reward=False, gamma=c.gamma)
     model = PPO(
         "MlpPolicy",
@@ -162,22 +149,6 @@ def ppo_v1(library: MotionLibrary, n_envs: int, steps: int, net_arch: list[int] 
     }
 
 
-class MethodClock:
-    """Wall time spent in a method of a class, every instance's calls together."""
-
-    def __init__(self, cls, name: str):
-        self.seconds = 0.0
-        original = getattr(cls, name)
-
-        def timed(*a, **k):
-            t = time.perf_counter()
-            out = original(*a, **k)
-            self.seconds += time.perf_counter() - t
-            return out
-
-        setattr(cls, name, timed)
-
-
 def loop_rate(n_envs: int, steps: int) -> dict:
     """ControlTrack-v1 x ``n_envs`` on DummyVecEnv with zero actions (PD on the controller's reference)."""
     from stable_baselines3.common.vec_env import DummyVecEnv
@@ -193,7 +164,7 @@ def loop_rate(n_envs: int, steps: int) -> dict:
     venv = DummyVecEnv([lambda: control_track_v1(generator, TrackingConfig(), style="random")] * n_envs)
     venv.seed(0)
     venv.reset()
-    tracking, planning = MethodClock(TrackingEnv, "step"), MethodClock(Controller, "_fill")
+    tracking, planning = Clock(TrackingEnv, "step"), Clock(Controller, "_fill")
     batches = max(steps // n_envs, 1)
     start = time.perf_counter()
     for _ in range(batches):
