@@ -104,7 +104,10 @@ def main() -> None:
     parser.add_argument("--sequences", type=int, default=60, help="without --per-style: sequences from the whole bank")
     parser.add_argument("--set", default="train", choices=["train", "validation", "held_out"], help="tracker set of the windows")
     parser.add_argument("--seconds", type=float, help="cut each sequence to this long (default: to its last goal)")
-    parser.add_argument("--real", help="real library whose velocity changes bound the joins (default: the sequences' bank clips)")
+    parser.add_argument(
+        "--real",
+        help="library whose velocity changes bound the joins (default: with --packaged the packaged walks, else --merge's, else the sequences')",
+    )
     parser.add_argument("--jump-margin", type=float, default=1.0)
     parser.add_argument("--merge", help="an existing library to merge with")
     parser.add_argument("--share", type=float, default=0.3, help="weight share of the generated clips after merging")
@@ -160,8 +163,15 @@ def main() -> None:
             motions.append(m)
         print(f"{style}: {len(bank)} windows, {args.per_style or args.sequences} sequences", flush=True)
     generated = MotionLibrary(planned) if args.controller else MotionLibrary.from_motions(motions, show_progress=True)
-    real = MotionLibrary.load(args.real) if args.real else (MotionLibrary.load(args.merge) if args.merge else None)
-    limit = args.jump_margin * velocity_jump_percentile(real.clips if real else generated.clips)
+    if args.real:
+        bound = MotionLibrary.load(args.real).clips
+    elif args.packaged:  # the walks the bank is made of, not the imported data the library merges into
+        bound = [c for c in MotionLibrary.packaged().clips if "_walk" in c.name]
+    elif args.merge:
+        bound = MotionLibrary.load(args.merge).clips
+    else:
+        bound = generated.clips
+    limit = args.jump_margin * velocity_jump_percentile(bound)
     kept, rejected = [], []
     for clip in generated.clips:
         problems = check_reference(clip, limit)
@@ -169,7 +179,9 @@ def main() -> None:
     for _, problems in rejected:
         print("rejected: " + "; ".join(problems))
     clips = [c for c, _ in kept]
-    print(f"kept {len(clips)} of {len(generated)} sequences (join limit {limit:.2f} m/s, the 99th percentile)")
+    print(
+        f"kept {len(clips)} of {len(generated)} sequences (join limit {limit:.2f} m/s, the 99th percentile x {args.jump_margin:g})"
+    )
     if args.merge:
         base = MotionLibrary.load(args.merge)
         same = sorted({c.name for c in base.clips} & {c.name for c in clips})
