@@ -3,7 +3,7 @@
 #
 #   scripts/eval_milestone.sh POLICY OUT [PAUSE_PID]
 #
-# The tracker on D_R (Bandai-Namco; CMU and DeepMimic apart), on 102-104 controller-kind and generated
+# The tracker on D_R (Bandai-Namco; CMU's DeepMimic-format clips and DeepMimic's apart), on 102-104 controller-kind and generated
 # references made from D_R windows, standing (perturbed, with pushes, the keyframe); the controller
 # without and with rewinding over seeds 0-19,100-579 in random styles, per style (seeds
 # 20000-20039), --hold 10, --push, without a style. The first controller run is the real-time figure:
@@ -36,7 +36,7 @@ CTRL=(python "$HERE/eval_controller.py" --policy "$POLICY")
 pair() { "$1" & local a=$!; "$2" & local b=$!; wait $a; wait $b; }
 real() {
     "${EVAL[@]}" --motions held_out --groups bandai-namco --json "$OUT/tracker_eval_real.json" --videos "$OUT/videos" > "$OUT/tracker_eval_real.log" 2>&1
-    "${EVAL[@]}" --motions held_out --groups cmu deepmimic --json "$OUT/tracker_eval_other.json" > "$OUT/tracker_eval_other.log" 2>&1
+    "${EVAL[@]}" --motions held_out --groups cmu-humanoid3d,deepmimic --json "$OUT/tracker_eval_other.json" > "$OUT/tracker_eval_other.log" 2>&1
     "${EVAL[@]}" --motions "$OUT/libraries/controller_kind.npz" --json "$OUT/tracker_eval_controller_kind.json" > "$OUT/tracker_eval_controller_kind.log" 2>&1
     "${EVAL[@]}" --motions "$OUT/libraries/generated.npz" --json "$OUT/tracker_eval_generated.json" > "$OUT/tracker_eval_generated.log" 2>&1
     local dr
