@@ -8,7 +8,8 @@
 # without and with rewinding over seeds 0-19,100-579 in random styles, per style (seeds
 # 20000-20039), --hold 10, --push, without a style. The first controller run is the real-time figure:
 # it runs alone (PAUSE_PID, e.g. a training run, is stopped with SIGSTOP for it and continued after);
-# the rest run two at a time. About 35 minutes on two cores. Needs the imported data.
+# the rest run two at a time (here the tracker half took 15 minutes, the solo run 6; the controller half
+# is about 1,700 more scenarios). Needs the imported data.
 set -euo pipefail
 POLICY=$1
 OUT=$2

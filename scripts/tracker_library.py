@@ -6,7 +6,7 @@ the packaged walks. Each step writes one file into --folder and is skipped when 
 an interrupted build goes on where it stopped; every command is printed before it runs. The last
 step's file is the training library, ``validation.npz`` the validation library:
 
-    python scripts/tracker_library.py --folder ~/hsn_runs/libraries        # about 45 minutes on one core
+    python scripts/tracker_library.py --folder ~/hsn_runs/libraries        # about 15 minutes
     hsn-sim train tracker --resume policies/tracker --motions ~/hsn_runs/libraries/train_packaged.npz \\
         --eval-motions ~/hsn_runs/libraries/validation.npz
 
@@ -28,7 +28,7 @@ SCRIPTS = Path(__file__).resolve().parent
 GENERATE = [sys.executable, str(SCRIPTS / "generated_library.py")]
 REWEIGHT = [sys.executable, str(SCRIPTS / "reweight_library.py")]
 
-# (output file, command with {in} for the previous step's file and {cache}); None: built in-process
+# (output file, the step's command: command() adds the previous step's file, the output and the cache); None: built in-process
 STEPS: list[tuple[str, list[str] | None]] = [
     ("validation.npz", None),
     ("real_train.npz", None),  # D_T less validation, 120 standing clips, the model's keyframe
