@@ -16,14 +16,13 @@ OUT=$2
 PAUSE_PID=${3:-}
 mkdir -p "$OUT/libraries" "$OUT/videos"
 HERE=$(cd "$(dirname "$0")" && pwd)
-py() { python "$@"; }
 EVAL=(hsn-sim eval tracker "$POLICY" --log-folder "$OUT")
 
 # references from D_R windows, made once per folder (the card's seeds)
-[ -f "$OUT/libraries/controller_kind.npz" ] || py "$HERE/generated_library.py" -o "$OUT/libraries/controller_kind.npz" \
+[ -f "$OUT/libraries/controller_kind.npz" ] || python "$HERE/generated_library.py" -o "$OUT/libraries/controller_kind.npz" \
     --per-style 8 --set held_out --controller --seconds 10 --seed 3
-[ -f "$OUT/libraries/validation.npz" ] || py -c "from hsn_sim.paths import cache_dir; from hsn_sim.rl.libraries import build_tracker_library as b; b(cache_dir(), 'validation', '$OUT/libraries/validation.npz')"
-[ -f "$OUT/libraries/generated.npz" ] || py "$HERE/generated_library.py" -o "$OUT/libraries/generated.npz" \
+[ -f "$OUT/libraries/validation.npz" ] || python -c "from hsn_sim.paths import cache_dir; from hsn_sim.rl.libraries import build_tracker_library as b; b(cache_dir(), 'validation', '$OUT/libraries/validation.npz')"
+[ -f "$OUT/libraries/generated.npz" ] || python "$HERE/generated_library.py" -o "$OUT/libraries/generated.npz" \
     --per-style 8 --set held_out --seconds 10 --real "$OUT/libraries/validation.npz" --seed 1
 
 # the real-time figure, alone
@@ -42,9 +41,9 @@ real() {
     "${EVAL[@]}" --motions "$OUT/libraries/generated.npz" --json "$OUT/tracker_eval_generated.json" > "$OUT/tracker_eval_generated.log" 2>&1
     local dr
     dr=$(ls "$OUT"/libraries/eval_held_out_bandai-namco_ik*.npz | tail -1)  # built by the first eval above
-    py "$HERE/eval_standing.py" "$POLICY" --library "$dr" --episodes 100 --json "$OUT/tracker_eval_standing.json" > "$OUT/standing.log" 2>&1
-    py "$HERE/eval_standing.py" "$POLICY" --library "$dr" --episodes 100 --pushes --json "$OUT/tracker_eval_standing_pushes.json" > "$OUT/standing_pushes.log" 2>&1
-    py "$HERE/eval_standing.py" "$POLICY" --episodes 100 --json "$OUT/tracker_eval_standing_keyframe.json" > "$OUT/standing_keyframe.log" 2>&1
+    python "$HERE/eval_standing.py" "$POLICY" --library "$dr" --episodes 100 --json "$OUT/tracker_eval_standing.json" > "$OUT/standing.log" 2>&1
+    python "$HERE/eval_standing.py" "$POLICY" --library "$dr" --episodes 100 --pushes --json "$OUT/tracker_eval_standing_pushes.json" > "$OUT/standing_pushes.log" 2>&1
+    python "$HERE/eval_standing.py" "$POLICY" --episodes 100 --json "$OUT/tracker_eval_standing_keyframe.json" > "$OUT/standing_keyframe.log" 2>&1
 }
 controller() {
     "${CTRL[@]}" --seeds 0-19,100-579 --style random --json "$OUT/ctrl_style_random_rewind.json" > "$OUT/ctrl_style_random_rewind.log" 2>&1
@@ -54,7 +53,7 @@ controller() {
     local styles
     styles=$(python -c "from hsn_sim.controller.setup import demo_bank; from hsn_sim.paths import cache_dir; print(' '.join(sorted(set(demo_bank(cache_dir()).styles) - {None})))")
     for s in $styles; do
-        "${CTRL[@]}" --seeds 20000-20039 --no-rewind --style "$s" --json "$OUT/ctrl_style_$s.json" > "$OUT/ctrl_style_$s.log" 2>&1
+        "${CTRL[@]}" --seeds 20000-20039 --no-rewind --style "$s" --json "$OUT/ctrl_per_style_$s.json" > "$OUT/ctrl_per_style_$s.log" 2>&1
     done
 }
 pair real controller

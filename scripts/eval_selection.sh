@@ -6,7 +6,7 @@
 # the whole validation library from each clip's first frame; the controller's selection seeds
 # 10000-10039 without rewinding, without a style and in random styles; the model's standing keyframe
 # held 20 s (100 perturbed episodes); with nothing imported, random scenarios 0-19 without rewinding
-# and standing 10 s after the last goal (the demo's bank: the packaged walks). About 8 minutes on one core.
+# and standing 10 s after the last goal (the demo's bank: the packaged walks). About 4 minutes on one core.
 set -euo pipefail
 POLICY=$1
 OUT=$2
@@ -31,6 +31,7 @@ for name in ("selection_plain", "selection_styled"):
     print(f"{name}: {round(t['success_rate'] * t['scenarios'])} of {t['scenarios']} completed, goals {t['goals_reached']:.1%}")
 print(f"keyframe held: {load('keyframe.json')['held_share']:.0%}")
 t = load("packaged.json")["totals"]
+up = t["standing_of_completed"]  # None when none completed
 print(f"nothing imported: {round(t['success_rate'] * t['scenarios'])} of {t['scenarios']} completed, goals {t['goals_reached']:.1%}, "
-      f"still up 10 s after: {t['standing_of_completed']}")
+      f"still up 10 s after: {'-' if up is None else f'{up:.0%}'}")
 EOF

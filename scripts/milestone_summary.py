@@ -13,7 +13,7 @@ import json
 import sys
 from pathlib import Path
 
-STYLE_RUNS = "ctrl_style_"  # per-style runs: ctrl_style_<label>.json
+STYLE_RUNS = "ctrl_per_style_"  # per-style runs: ctrl_per_style_<label>.json
 CONTROLLER_RUNS = {  # docs name: (file stem, eval_controller.py arguments, note)
     "style_random_no_rewind": (
         "ctrl_style_random_no_rewind",
@@ -37,8 +37,6 @@ def controller_eval(folder: Path, policy: str) -> dict:
     styles = {}
     for path in sorted(folder.glob(f"{STYLE_RUNS}*.json")):
         label = path.stem[len(STYLE_RUNS) :]
-        if label.startswith("random"):
-            continue
         totals = json.loads(path.read_text())["totals"]
         styles[label] = {k: totals[k] for k in PER_STYLE_KEYS}
     if not styles:

@@ -40,8 +40,8 @@ def test_controller_runs_assembled_and_styles_pooled_by_scenarios(tmp_path):
     (tmp_path / "ctrl_hold_10.json").write_text(json.dumps(totals(0.8, 20, standing_of_completed=0.75)))
     pushes = {"given": 30, "judged": 28, "absorbed": 27}
     (tmp_path / "ctrl_push.json").write_text(json.dumps(totals(0.6, 20, pushes=pushes)))
-    (tmp_path / "ctrl_style_dataset-1_old.json").write_text(json.dumps(totals(0.25, 40)))
-    (tmp_path / "ctrl_style_dataset-2_normal.json").write_text(json.dumps(totals(1.0, 20)))
+    (tmp_path / "ctrl_per_style_dataset-1_old.json").write_text(json.dumps(totals(0.25, 40)))
+    (tmp_path / "ctrl_per_style_dataset-2_normal.json").write_text(json.dumps(totals(1.0, 20)))
     out = script.controller_eval(tmp_path, "P")
     assert set(out["runs"]) == set(script.CONTROLLER_RUNS)
     assert out["runs"]["no_style_hold_10"]["command"] == "python scripts/eval_controller.py --seeds 0-19 --no-rewind --hold 10"
