@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
+import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -51,6 +53,20 @@ def seed_list(text: str) -> list[int]:
             raise argparse.ArgumentTypeError(f"--seeds {text!r}: the range {part} runs backwards")
         seeds += range(a, b + 1)
     return seeds
+
+
+def reproducing_command(argv: list[str]) -> str:
+    """The command line of this run without the options that name its output and its policy (which a
+    report states apart), e.g. ``python scripts/eval_controller.py --seeds 0-19 --no-rewind``."""
+    kept, skip = [], False
+    for a in argv:
+        if skip:
+            skip = False
+        elif a in ("--json", "--policy"):
+            skip = True
+        elif not a.startswith(("--json=", "--policy=")):
+            kept.append(a)
+    return shlex.join(["python", "scripts/eval_controller.py", *kept])
 
 
 def main() -> None:
@@ -144,7 +160,7 @@ def main() -> None:
     print(json.dumps(totals, indent=1))
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"totals": totals, "scenarios": rows}, f, indent=1)
+            json.dump({"command": reproducing_command(sys.argv[1:]), "totals": totals, "scenarios": rows}, f, indent=1)
 
 
 if __name__ == "__main__":

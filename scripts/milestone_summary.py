@@ -14,33 +14,39 @@ import sys
 from pathlib import Path
 
 STYLE_RUNS = "ctrl_per_style_"  # per-style runs: ctrl_per_style_<label>.json
-CONTROLLER_RUNS = {  # docs name: (file stem, eval_controller.py arguments, note)
-    "style_random_no_rewind": (
-        "ctrl_style_random_no_rewind",
-        "--seeds 0-19,100-579 --no-rewind --style random",
-        "alone on the machine: the real-time figure",
-    ),
-    "style_random_rewind": ("ctrl_style_random_rewind", "--seeds 0-19,100-579 --style random", None),
-    "no_style_no_rewind_seeds_0_19_100_259": ("ctrl_no_style_no_rewind", "--seeds 0-19,100-259 --no-rewind", None),
-    "no_style_hold_10": ("ctrl_hold_10", "--seeds 0-19 --no-rewind --hold 10", None),
-    "no_style_push": ("ctrl_push", "--seeds 0-19 --no-rewind --push", None),
+CONTROLLER_RUNS = {  # docs name: (file stem, note); each file names the command that made it
+    "style_random_no_rewind": ("ctrl_style_random_no_rewind", "alone on the machine: the real-time figure"),
+    "style_random_rewind": ("ctrl_style_random_rewind", None),
+    "no_style_no_rewind_seeds_0_19_100_259": ("ctrl_no_style_no_rewind", None),
+    "no_style_hold_10": ("ctrl_hold_10", None),
+    "no_style_push": ("ctrl_push", None),
 }
 PER_STYLE_KEYS = ("scenarios", "success_rate", "goals_reached", "fall_rate", "real_time_factor_mean", "planning_ms_max")
 
 
 def controller_eval(folder: Path, policy: str) -> dict:
     """docs/controller_eval.json's layout from the folder's ``eval_controller.py --json`` files."""
+
+    def load(path: Path) -> dict:
+        run = json.loads(path.read_text())
+        if "command" not in run:
+            raise SystemExit(f"{path}: no 'command' (written by an older eval_controller.py): run it again")
+        return run
+
     runs = {}
-    for name, (stem, arguments, note) in CONTROLLER_RUNS.items():
-        totals = json.loads((folder / f"{stem}.json").read_text())["totals"]
-        runs[name] = {"command": f"python scripts/eval_controller.py {arguments}", **({"note": note} if note else {}), **totals}
-    styles = {}
+    for name, (stem, note) in CONTROLLER_RUNS.items():
+        run = load(folder / f"{stem}.json")
+        runs[name] = {"command": run["command"], **({"note": note} if note else {}), **run["totals"]}
+    styles, style_commands = {}, set()
     for path in sorted(folder.glob(f"{STYLE_RUNS}*.json")):
         label = path.stem[len(STYLE_RUNS) :]
-        totals = json.loads(path.read_text())["totals"]
-        styles[label] = {k: totals[k] for k in PER_STYLE_KEYS}
+        run = load(path)
+        styles[label] = {k: run["totals"][k] for k in PER_STYLE_KEYS}
+        style_commands.add(run["command"].replace(f"--style {label}", "--style LABEL"))
     if not styles:
         raise SystemExit(f"{folder}: no per-style runs ({STYLE_RUNS}LABEL.json)")
+    if len(style_commands) > 1:
+        raise SystemExit(f"{folder}: the per-style runs differ in more than their style: {sorted(style_commands)}")
     scenarios = sum(s["scenarios"] for s in styles.values())
     return {
         "policy": policy,
@@ -49,7 +55,7 @@ def controller_eval(folder: Path, policy: str) -> dict:
         "factors and planning latencies are those of a shared core",
         "runs": runs,
         "per_style": {
-            "command": "python scripts/eval_controller.py --seeds 20000-20039 --no-rewind --style LABEL",
+            "command": style_commands.pop(),
             "pooled_success_rate": sum(s["success_rate"] * s["scenarios"] for s in styles.values()) / scenarios,
             "scenarios": scenarios,
             "styles": styles,
