@@ -263,6 +263,72 @@ def test_a_track_v1_policy_starts_a_run_that_observes_far_frames(tiny_run, tmp_p
     assert widened_policy.model.observation_space.shape[0] > TrackerPolicy.load(start).model.observation_space.shape[0]
 
 
+def test_a_policy_started_under_larger_action_scales_keeps_its_pd_targets(tiny_run, tmp_path):
+    """--init-from a Track-v1 policy with another ``action`` section: the new action head times the new
+    scales gives the old head times the old scales (the same PD targets) and the exploration noise in
+    radians stays."""
+    import torch
+
+    from hsn_sim.envs.tracking.config import ActionConfig
+    from hsn_sim.rl.train import action_scales, export_run, make_vec_env, widened
+    from hsn_sim.sim.model import load_humanoid
+
+    root, _, _ = tiny_run
+    config = tiny_v1_config(root, tmp_path, 256, n_envs=2)  # its checkpoint comes after one update: Adam has moments
+    run = train_tracker(config, progress_bar=False)
+    start = export_run(run, tmp_path / "start", latest_checkpoint(run)[:2])
+    old = TrackerPolicy.load(start)
+    larger = {"fraction": 0.4, "low": 0.15, "high": 1.2}
+    task = {**config.task, "action": larger}
+    run_config = TrackerConfig(**{**config.__dict__, "task": task, "init_from": str(start)})
+    assert check_compatible(str(start), run_config) is True
+    old_scales, new_scales = action_scales(ActionConfig()), action_scales(ActionConfig(**larger))
+    knee = load_humanoid().model.actuator("left_knee_flex").id
+    assert (old_scales[knee], new_scales[knee]) == pytest.approx((0.6, 0.4 * 2.65))  # its range: -0.05 .. 2.6 rad
+    model, stats = widened(str(start), make_vec_env(MotionLibrary.load(root / "lib.npz"), run_config, 0, 1), run_config, tmp_path)
+    obs = torch.as_tensor(np.random.default_rng(2).normal(size=(8, old.model.observation_space.shape[0])).astype(np.float32))
+
+    def head(policy):
+        with torch.no_grad():
+            latent = policy.mlp_extractor.forward_actor(policy.extract_features(obs, policy.pi_features_extractor))
+            return policy.action_net(latent).numpy(), policy.log_std.exp().numpy()
+
+    (mean, std), (old_mean, old_std) = head(model.policy), head(old.model.policy)
+    assert np.allclose(mean * new_scales, old_mean * old_scales, atol=1e-5)
+    assert np.allclose(std * new_scales, old_std * old_scales, atol=1e-6)
+    assert not np.allclose(mean, old_mean)  # the head did change
+    assert not check_compatible(str(start), TrackerConfig(**{**config.__dict__, "init_from": str(start)}))  # as it is
+
+    # the run itself resumed with the larger scales (--resume RUN --task FILE): its latest checkpoint is
+    # rescaled in place, Adam's moments of the head with it, and the change is logged
+    import argparse
+
+    from stable_baselines3 import PPO
+
+    from hsn_sim.commands.tracker import _change_run_settings
+
+    checkpoint = latest_checkpoint(run)[0]
+    before = PPO.load(checkpoint).policy.optimizer.state_dict()["state"]
+    (tmp_path / "task.yml").write_text("action: {fraction: 0.4, high: 1.2}\n")
+    args = argparse.Namespace(
+        motions=None, eval_motions=None, learning_rate=None, task=str(tmp_path / "task.yml"), ray=None, ray_workers=None
+    )
+    args.__dict__.update(
+        dict.fromkeys(("controller_envs", "controller_exclude_styles", "controller_style", "controller_packaged_envs"))
+    )
+    _change_run_settings(run, args, tmp_path, tmp_path)
+    resumed = PPO.load(checkpoint).policy
+    assert np.allclose(head(resumed)[0] * new_scales, old_mean * old_scales, atol=1e-5)
+    after = resumed.optimizer.state_dict()["state"]
+    ids = {name: i for i, (name, _) in enumerate(resumed.named_parameters())}
+    bias = ids["action_net.bias"]
+    ratio = torch.as_tensor(old_scales / new_scales, dtype=torch.float32)
+    assert torch.allclose(after[bias]["exp_avg"], before[bias]["exp_avg"] / ratio)
+    assert torch.allclose(after[bias]["exp_avg_sq"], before[bias]["exp_avg_sq"] / ratio**2)
+    log = (run / "changes.log").read_text()
+    assert "action.fraction: 0.25 != 0.4" in log and "action head rescaled" in log
+
+
 def test_a_policy_widened_in_its_hidden_layers_acts_and_values_as_before(tiny_run, tmp_path):
     """--init-from a 32-32 policy with net_arch 48-40: the same actions and values on any observation, the
     old weights in place and zeros from every new unit into an old one; fewer or narrower layers refused."""

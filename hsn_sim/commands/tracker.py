@@ -91,7 +91,13 @@ def _change_run_settings(run: Path, args, log_folder: Path, cache: Path) -> None
     saved = yaml.safe_load((run / "config.yml").read_text())
     changed = {}
     if args.task:
+        from hsn_sim.envs.tracking import TrackingConfig
+        from hsn_sim.rl.train import rescale_checkpoint
+
         changed["task"], differences = _resumed_task(saved["task"], _task_overrides(args.task), args.task)
+        before, after = (TrackingConfig.from_dict(t).action for t in (saved["task"], changed["task"]))
+        if (rescaled := rescale_checkpoint(run, before, after)) is not None:
+            differences.append(f"{rescaled.name}: action head rescaled to the new action scales")
     if args.motions:
         changed["motions"] = _library_path(args.motions, "train", log_folder, cache)
     if args.eval_motions:

@@ -55,6 +55,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor, VecNormali
 from hsn_sim.envs.library import MotionLibrary
 from hsn_sim.envs.track import check_far_frames
 from hsn_sim.envs.tracking import BatchedTrackingEnv, TrackingConfig
+from hsn_sim.envs.tracking.config import ActionConfig
 from hsn_sim.rl.vec_concat import ConcatVecEnv
 
 ENV_ID = "hsn_sim/Track-v1"
@@ -277,7 +278,8 @@ def make_vec_env(library: MotionLibrary, config: TrackerConfig, seed: int, n: in
 def check_compatible(policy_folder: str, config: TrackerConfig) -> bool:
     """A policy to fine-tune must observe what this run's environments give it (and suit this installation),
     or, trained without far frames, a prefix of it, and have this run's number of hidden layers, none wider
-    than this run's; returns whether it is to be widened (its observation or its layers)."""
+    than this run's; returns whether it is to be rebuilt (:func:`widened`: its observation, its layers or
+    its action scales change)."""
     from hsn_sim.rl.policy import TrackerPolicy
 
     policy = TrackerPolicy.load(policy_folder)
@@ -295,7 +297,25 @@ def check_compatible(policy_folder: str, config: TrackerConfig) -> bool:
                 f"{policy_folder}: its {part} layers are {list(have)}; this run's net_arch {list(config.net_arch)} must have "
                 "as many layers, none narrower (a policy is widened, never cut)"
             )
-    return policy.far_frames != far or any(list(have) != list(config.net_arch) for have in layers.values())
+    if policy.far_frames != far or any(list(have) != list(config.net_arch) for have in layers.values()):
+        return True
+    return action_scales(policy_action(policy)).tolist() != action_scales(run_action(config)).tolist()
+
+
+def policy_action(policy) -> ActionConfig:
+    """The action settings a policy was trained with (Track-v0's fixed scales are the defaults)."""
+    return policy.task.action if policy.task is not None else ActionConfig()
+
+
+def run_action(config: TrackerConfig) -> ActionConfig:
+    return config.tracking.action if config.env_id == ENV_ID else ActionConfig()
+
+
+def action_scales(action: ActionConfig) -> np.ndarray:
+    """(35,) rad per unit of action on the packaged humanoid."""
+    from hsn_sim.sim.model import load_humanoid
+
+    return action.scales(load_humanoid().model.actuator_ctrlrange)
 
 
 def new_model(envs, config: TrackerConfig, run: Path) -> PPO:
@@ -327,7 +347,8 @@ def widened(policy_folder: str, envs, config: TrackerConfig, run: Path, warmup_s
     whose hidden layers are at most as wide as ``config.net_arch``, that acts and values exactly as the
     policy does: each layer keeps the old weights between old units, the weights into old units from new
     inputs or new units are zero, and new units start as a new model's do (their output reaches nothing
-    old until training moves those zeros). New inputs' normalisation starts from ``warmup_steps`` of the
+    old until training moves those zeros); under other action scales the action head and the log std are
+    rescaled, so that the PD targets and their exploration noise in radians stay the policy's. New inputs' normalisation starts from ``warmup_steps`` of the
     policy's own deterministic rollout in ``envs`` (a far frame's differences to the simulation are many
     times a near frame's: normalised by the near ones' statistics they would hit the clip bounds and their
     first updates would throw the policy)."""
@@ -335,13 +356,16 @@ def widened(policy_folder: str, envs, config: TrackerConfig, run: Path, warmup_s
 
     policy = TrackerPolicy.load(policy_folder, device=config.device)
     old, old_stats = policy.model, policy.normalizer
+    # actions in units of this run's scales: the same PD targets as the policy's own (an action beyond the
+    # old bound of 1 now reaches past the old offsets: that is the point of a larger scale)
+    ratio = action_scales(policy_action(policy)) / action_scales(run_action(config))
     n_old = old.observation_space.shape[0]
     samples = np.zeros((1, 0))
     if envs.observation_space.shape[0] > n_old:
         samples, obs = [], envs.reset()
         for _ in range(max(warmup_steps // envs.num_envs, 1)):
             action, _ = old.predict(old_stats.normalize_obs(obs[:, :n_old]), deterministic=True)
-            obs, _, _, _ = envs.step(action)
+            obs, _, _, _ = envs.step(np.clip(action * ratio, -1.0, 1.0))
             samples.append(obs[:, n_old:])
         samples = np.concatenate(samples)
     envs = VecNormalize(envs, norm_obs=True, norm_reward=False, gamma=config.gamma, clip_obs=old_stats.clip_obs)
@@ -360,7 +384,37 @@ def widened(policy_folder: str, envs, config: TrackerConfig, run: Path, warmup_s
         else:  # a bias or log std: the old units' values, the new units' as a new model starts them
             fresh[: value.shape[0]] = value
     model.policy.load_state_dict(state)
+    rescale_action_head(model, ratio)
     return model, envs
+
+
+def rescale_action_head(model: PPO, ratio: np.ndarray) -> None:
+    """Act in units of other action scales (``ratio``: old / new, per actuator) with the same PD targets
+    and exploration noise in radians: the action head's rows and bias times ``ratio``, the log std plus
+    log ``ratio``; Adam's moments of the head follow (its gradients are divided by ``ratio``)."""
+    policy = model.policy
+    r = torch.as_tensor(ratio, dtype=policy.log_std.dtype)
+    with torch.no_grad():
+        for param, factor in ((policy.action_net.weight, r[:, None]), (policy.action_net.bias, r)):
+            param.mul_(factor)
+            moments = policy.optimizer.state.get(param, {})
+            if moments:
+                moments["exp_avg"].div_(factor)
+                moments["exp_avg_sq"].div_(factor**2)
+        policy.log_std.add_(torch.log(r))
+
+
+def rescale_checkpoint(run: Path, before: ActionConfig, after: ActionConfig) -> Path | None:
+    """A run to be continued under other action scales: its latest checkpoint's action head rescaled in
+    place (:func:`rescale_action_head`), so that it resumes acting as it did; returns the file changed."""
+    ratio = action_scales(before) / action_scales(after)
+    if np.array_equal(ratio, np.ones_like(ratio)):
+        return None
+    model_path = latest_checkpoint(run)[0]
+    model = PPO.load(model_path, device="cpu")
+    rescale_action_head(model, ratio)
+    model.save(model_path)
+    return model_path
 
 
 def next_run_folder(log_folder: Path, prefix: str) -> Path:

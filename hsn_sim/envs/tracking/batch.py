@@ -50,7 +50,7 @@ class TrackingBatch:
         self.actuator_qpos = np.array([base.jnt_qposadr[base.actuator_trnid[a, 0]] for a in range(base.nu)])
         ranges = base.actuator_ctrlrange.copy()
         self.ctrl_low, self.ctrl_high = ranges[:, 0], ranges[:, 1]
-        self.action_scale = np.clip(0.25 * (ranges[:, 1] - ranges[:, 0]), 0.15, 0.6)
+        self.action_scale = config.action.scales(ranges)
         self.joint_low, self.joint_high = base.jnt_range[1:, 0], base.jnt_range[1:, 1]  # hinges, qpos order
         self.floor = base.geom("floor").id
         self.foot_geoms = np.array([base.geom(f"{s}_foot").id for s in ("left", "right")])

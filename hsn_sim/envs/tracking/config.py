@@ -10,6 +10,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
+import numpy as np
+
 
 @dataclass(frozen=True)
 class PhysicsConfig:
@@ -23,6 +25,26 @@ class PhysicsConfig:
     def __post_init__(self):
         if self.control_hz <= 0 or self.physics_hz % self.control_hz:
             raise ValueError(f"physics_hz ({self.physics_hz}) must be a positive multiple of control_hz ({self.control_hz})")
+
+
+@dataclass(frozen=True)
+class ActionConfig:
+    """How far an action moves the PD targets from the reference pose: ``target_j = q_ref,j(t + 1) +
+    scale_j * a_j`` with ``scale_j = fraction * range_j`` bounded to [low, high] rad. A position servo
+    damps the joint's whole speed (kv dq), so a joint following a reference at speed w lags it unless its
+    target leads by about (kv / kp - 1 / control_hz) w: 0.9 rad at the 14 rad/s of a running knee."""
+
+    fraction: float = 0.25  # of each actuator's target range
+    low: float = 0.15  # rad
+    high: float = 0.6  # rad
+
+    def __post_init__(self):
+        if not (self.fraction > 0 and 0 < self.low <= self.high):
+            raise ValueError(f"action: need fraction > 0 and 0 < low <= high, got {self}")
+
+    def scales(self, ctrl_ranges: np.ndarray) -> np.ndarray:
+        """(nu,) rad per unit of action for actuators with target ranges ``ctrl_ranges`` (nu, 2)."""
+        return np.clip(self.fraction * (ctrl_ranges[:, 1] - ctrl_ranges[:, 0]), self.low, self.high)
 
 
 @dataclass(frozen=True)
@@ -121,6 +143,7 @@ NO_PERTURBATIONS = PerturbationConfig(
 @dataclass(frozen=True)
 class TrackingConfig:
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
+    action: ActionConfig = field(default_factory=ActionConfig)
     observation: ObservationConfig = field(default_factory=ObservationConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)
     termination: TerminationConfig = field(default_factory=TerminationConfig)
@@ -193,6 +216,7 @@ def _tupled(value):
 _NESTED = {
     TrackingConfig: {
         "physics": PhysicsConfig,
+        "action": ActionConfig,
         "observation": ObservationConfig,
         "reward": RewardConfig,
         "termination": TerminationConfig,

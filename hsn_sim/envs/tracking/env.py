@@ -25,6 +25,8 @@ class TrackingEnv(gym.Env):
 
         target_j = q_ref,j(t + 1) + scale_j * a_j,   a in [-1, 1]^35,   scale_j = range_j / 4 in [0.15, 0.6] rad
 
+    (the scales by default: :class:`~hsn_sim.envs.tracking.config.ActionConfig`).
+
     **Action space**: ``Box(-1, 1, (35,), float32)``, one entry per hinge actuator in the model's
     actuator order (``model.actuator(a).name``); values outside [-1, 1] are clipped, NaN, inf or a
     wrong shape are refused with an error.
@@ -83,7 +85,8 @@ class TrackingEnv(gym.Env):
     motions       a :class:`MotionLibrary`, the path of a saved one, or None: the packaged
                   DeepMimic walk and run of the ``pybullet`` package and a standing clip
     config        :class:`~hsn_sim.envs.tracking.config.TrackingConfig`, every setting (physics
-                  rate, observation, reward terms, terminations, sampling, perturbations)
+                  rate, action scales, observation, reward terms, terminations, sampling,
+                  perturbations)
     render_mode   None, "rgb_array" or "human" (a display is needed)
     ============  ==========================================================================
 
