@@ -65,6 +65,7 @@ import mujoco
 import numpy as np
 
 from hsn_sim.envs.library import Clip, MotionLibrary, body_velocities
+from hsn_sim.envs.tracking.config import ActionConfig
 from hsn_sim.envs.tracking.state import PHYSICS_STATE, EnvState
 from hsn_sim.sim.model import load_humanoid
 
@@ -157,7 +158,7 @@ class TrackingEnv(gym.Env):
         self.hinge_dof = np.array([h.hinges[k].dof for k in h.actuator_hinges])
         ranges = self.model.actuator_ctrlrange.copy()
         self.ctrl_low, self.ctrl_high = ranges[:, 0], ranges[:, 1]
-        self.action_scale = np.clip(0.25 * (ranges[:, 1] - ranges[:, 0]), 0.15, 0.6)
+        self.action_scale = ActionConfig().scales(ranges)  # v0's scales are Track-v1's defaults
         sk = h.skeleton
         self.end_effectors = sk.indices(["left_wrist", "right_wrist", "left_ankle", "right_ankle"])
         foot_geoms = [self.model.geom(f"{s}_foot").id for s in ("left", "right")]
