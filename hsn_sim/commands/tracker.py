@@ -69,16 +69,16 @@ def _task_overrides(path: str) -> dict:
     return overrides
 
 
-def _resumed_task(saved: dict, overrides: dict, path: str) -> tuple[dict, list[str]]:
-    """The run's task with ``overrides`` applied, and what changed; the observation must stay (the
-    policy's inputs)."""
+def _resumed_task(saved: dict, overrides: dict, path: str):
+    """The run's task before and after ``overrides`` (two ``TrackingConfig``); the observation must stay
+    (the policy's inputs)."""
     from hsn_sim.envs.tracking import TrackingConfig
 
     before = TrackingConfig.from_dict(saved)
     after = before.merged(overrides, where=f"--task {path}")
     if after.observation != before.observation:
         raise ValueError(f"--task {path}: a resumed run keeps its observation (the policy's inputs); start a new run")
-    return after.to_dict(), before.differences(after)
+    return before, after
 
 
 def _change_run_settings(run: Path, args, log_folder: Path, cache: Path) -> None:
@@ -91,12 +91,11 @@ def _change_run_settings(run: Path, args, log_folder: Path, cache: Path) -> None
     saved = yaml.safe_load((run / "config.yml").read_text())
     changed = {}
     if args.task:
-        from hsn_sim.envs.tracking import TrackingConfig
         from hsn_sim.rl.train import rescale_checkpoint
 
-        changed["task"], differences = _resumed_task(saved["task"], _task_overrides(args.task), args.task)
-        before, after = (TrackingConfig.from_dict(t).action for t in (saved["task"], changed["task"]))
-        if (rescaled := rescale_checkpoint(run, before, after)) is not None:
+        before, after = _resumed_task(saved["task"], _task_overrides(args.task), args.task)
+        changed["task"], differences = after.to_dict(), before.differences(after)
+        if (rescaled := rescale_checkpoint(run, before.action, after.action)) is not None:
             differences.append(f"{rescaled.name}: action head rescaled to the new action scales")
     if args.motions:
         changed["motions"] = _library_path(args.motions, "train", log_folder, cache)

@@ -299,16 +299,14 @@ def check_compatible(policy_folder: str, config: TrackerConfig) -> bool:
             )
     if policy.far_frames != far or any(list(have) != list(config.net_arch) for have in layers.values()):
         return True
-    return action_scales(policy_action(policy)).tolist() != action_scales(run_action(config)).tolist()
+    return bool(np.any(action_ratio(policy, config) != 1.0))
 
 
-def policy_action(policy) -> ActionConfig:
-    """The action settings a policy was trained with (Track-v0's fixed scales are the defaults)."""
-    return policy.task.action if policy.task is not None else ActionConfig()
-
-
-def run_action(config: TrackerConfig) -> ActionConfig:
-    return config.tracking.action if config.env_id == ENV_ID else ActionConfig()
+def action_ratio(policy, config: TrackerConfig) -> np.ndarray:
+    """(35,) the policy's rad per unit of action over this run's (Track-v0's fixed scales are the defaults)."""
+    trained = policy.task.action if policy.task is not None else ActionConfig()
+    run = config.tracking.action if config.env_id == ENV_ID else ActionConfig()
+    return action_scales(trained) / action_scales(run)
 
 
 def action_scales(action: ActionConfig) -> np.ndarray:
@@ -348,17 +346,17 @@ def widened(policy_folder: str, envs, config: TrackerConfig, run: Path, warmup_s
     policy does: each layer keeps the old weights between old units, the weights into old units from new
     inputs or new units are zero, and new units start as a new model's do (their output reaches nothing
     old until training moves those zeros); under other action scales the action head and the log std are
-    rescaled, so that the PD targets and their exploration noise in radians stay the policy's. New inputs' normalisation starts from ``warmup_steps`` of the
-    policy's own deterministic rollout in ``envs`` (a far frame's differences to the simulation are many
-    times a near frame's: normalised by the near ones' statistics they would hit the clip bounds and their
-    first updates would throw the policy)."""
+    rescaled, so that the PD targets and their exploration noise in radians stay the policy's. New inputs'
+    normalisation starts from ``warmup_steps`` of the policy's own deterministic rollout in ``envs`` (a far
+    frame's differences to the simulation are many times a near frame's: normalised by the near ones'
+    statistics they would hit the clip bounds and their first updates would throw the policy)."""
     from hsn_sim.rl.policy import TrackerPolicy
 
     policy = TrackerPolicy.load(policy_folder, device=config.device)
     old, old_stats = policy.model, policy.normalizer
     # actions in units of this run's scales: the same PD targets as the policy's own (an action beyond the
     # old bound of 1 now reaches past the old offsets: that is the point of a larger scale)
-    ratio = action_scales(policy_action(policy)) / action_scales(run_action(config))
+    ratio = action_ratio(policy, config)
     n_old = old.observation_space.shape[0]
     samples = np.zeros((1, 0))
     if envs.observation_space.shape[0] > n_old:
