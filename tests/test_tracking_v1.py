@@ -14,7 +14,7 @@ import hsn_sim  # noqa: F401  (registers the environments)
 from hsn_sim.envs.library import MotionLibrary
 from hsn_sim.envs.tracking import BatchedTrackingEnv, TrackingConfig, TrackingEnv
 from hsn_sim.envs.tracking import rewards as R
-from hsn_sim.envs.tracking.config import NO_PERTURBATIONS, RewardConfig, SamplingConfig, Term, TerminationConfig
+from hsn_sim.envs.tracking.config import NO_PERTURBATIONS, ActionConfig, RewardConfig, SamplingConfig, Term, TerminationConfig
 from hsn_sim.envs.tracking.motions import ReferenceBank, StartSampler
 from hsn_sim.envs.tracking.references import held, packaged_library, standing_pose
 from hsn_sim.envs.tracking.state import RefFrame, SimState
@@ -220,6 +220,35 @@ def test_standing_held_by_pd_alone():
         _, _, terminated, truncated, info = env.step(np.zeros(35))
         assert not terminated
     assert truncated and info["body_error"] < 0.02
+
+
+def test_a_velocity_lead_moves_the_pd_targets_ahead_and_cuts_the_servos_lag(library):
+    """target = q_ref(t + 1) + lead * dq_ref(t + 1) + scale * a, clipped to the ranges; on the packaged
+    run (knees up to 16 rad/s) zero actions with the lead kv / kp - 1 / 30 follow the legs closer."""
+    run = next(i for i, c in enumerate(library.clips) if "run" in c.name)
+    lag = {}
+    for lead in (0.0, 0.067):
+        config = dataclasses.replace(FIXED.evaluation(), action=ActionConfig(velocity_lead=lead))
+        env = TrackingEnv(library, config)
+        env.reset(seed=0, options={"clip": run, "frame": 10})
+        core = env.batch
+        g = core.bank.start[run] + 11
+        action = np.linspace(-1.0, 1.0, 35)
+        env.step(action)
+        expected = core.bank.qpos[g, core.actuator_qpos] + lead * core.bank.qvel[g, core.actuator_dof]
+        expected = np.clip(expected + core.action_scale * action, core.ctrl_low, core.ctrl_high)
+        np.testing.assert_allclose(core.datas[0].ctrl, expected)
+        env.reset(seed=0, options={"clip": run, "frame": 10})
+        legs = [a for a in range(35) if any(k in env.batch.models[0].actuator(a).name for k in ("knee", "hip_flex"))]
+        errors = []
+        for t in range(8):
+            env.step(np.zeros(35))
+            g = core.bank.start[run] + 11 + t
+            errors.append(np.abs(core.qpos[0, core.actuator_qpos] - core.bank.qpos[g, core.actuator_qpos])[legs])
+        lag[lead] = float(np.mean(errors))
+    assert lag[0.067] < 0.6 * lag[0.0], lag
+    with pytest.raises(ValueError, match="velocity_lead is in seconds"):
+        ActionConfig(velocity_lead=1.0)
 
 
 def test_start_sampler_follows_failures_with_a_uniform_floor(library):

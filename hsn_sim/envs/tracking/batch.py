@@ -48,6 +48,7 @@ class TrackingBatch:
             raise ValueError("the humanoid's canonical bodies must be bodies 1..21 in order")
         self.root_body = int(h.body_ids[0])
         self.actuator_qpos = np.array([base.jnt_qposadr[base.actuator_trnid[a, 0]] for a in range(base.nu)])
+        self.actuator_dof = np.array([base.jnt_dofadr[base.actuator_trnid[a, 0]] for a in range(base.nu)])
         ranges = base.actuator_ctrlrange.copy()
         self.ctrl_low, self.ctrl_high = ranges[:, 0], ranges[:, 1]
         self.action_scale = config.action.scales(ranges)
@@ -166,6 +167,8 @@ class TrackingBatch:
             raise RuntimeError(f"environment(s) {np.flatnonzero(ended).tolist()} reached their reference's end: reset them first")
         g_next = self.bank.start[self.clip] + self.frame + 1
         target = self.bank.qpos[g_next][:, self.actuator_qpos] + self.action_scale * np.clip(actions, -1.0, 1.0)
+        if self.config.action.velocity_lead:
+            target += self.config.action.velocity_lead * self.bank.qvel[g_next][:, self.actuator_dof]
         target = np.clip(target, self.ctrl_low, self.ctrl_high)
         for i in range(self.n):
             self.datas[i].ctrl[:] = target[i]

@@ -30,17 +30,22 @@ class PhysicsConfig:
 @dataclass(frozen=True)
 class ActionConfig:
     """How far an action moves the PD targets from the reference pose: ``target_j = q_ref,j(t + 1) +
-    scale_j * a_j`` with ``scale_j = fraction * range_j`` bounded to [low, high] rad. A position servo
-    damps the joint's whole speed (kv dq), so a joint following a reference at speed w lags it unless its
-    target leads by about (kv / kp - 1 / control_hz) w: 0.9 rad at the 14 rad/s of a running knee."""
+    velocity_lead * dq_ref,j(t + 1) + scale_j * a_j`` with ``scale_j = fraction * range_j`` bounded to
+    [low, high] rad. A position servo damps the joint's whole speed (kv dq), so a joint following a
+    reference at speed w lags it unless its target leads by about (kv / kp - 1 / control_hz) w: 0.9 rad
+    at the 14 rad/s of a running knee. ``velocity_lead`` gives that lead from the reference itself
+    (kv / kp = 0.1 s on the packaged humanoid, so 0.067 s at 30 Hz); at 0 the policy must supply it."""
 
     fraction: float = 0.25  # of each actuator's target range
     low: float = 0.15  # rad
     high: float = 0.6  # rad
+    velocity_lead: float = 0.0  # s
 
     def __post_init__(self):
         if not (self.fraction > 0 and 0 < self.low <= self.high):
             raise ValueError(f"action: need fraction > 0 and 0 < low <= high, got {self}")
+        if not 0 <= self.velocity_lead <= 0.2:
+            raise ValueError(f"action: velocity_lead is in seconds, 0 to 0.2; got {self.velocity_lead}")
 
     def scales(self, ctrl_ranges: np.ndarray) -> np.ndarray:
         """(nu,) rad per unit of action for actuators with target ranges ``ctrl_ranges`` (nu, 2)."""

@@ -23,9 +23,11 @@ class TrackingEnv(gym.Env):
     integrator). Every actuator is a PD position servo whose target is an offset around the
     reference pose, so that a zero action means "follow the reference"::
 
-        target_j = q_ref,j(t + 1) + scale_j * a_j,   a in [-1, 1]^35,   scale_j = range_j / 4 in [0.15, 0.6] rad
+        target_j = q_ref,j(t + 1) + lead * dq_ref,j(t + 1) + scale_j * a_j,   a in [-1, 1]^35
 
-    (the scales by default: :class:`~hsn_sim.envs.tracking.config.ActionConfig`).
+    with ``scale_j = range_j / 4`` in [0.15, 0.6] rad and ``lead = 0`` s by default
+    (:class:`~hsn_sim.envs.tracking.config.ActionConfig`: a lead of kv / kp - 1 / 30 = 0.067 s spares the
+    policy the lead the servos' damping needs).
 
     **Action space**: ``Box(-1, 1, (35,), float32)``, one entry per hinge actuator in the model's
     actuator order (``model.actuator(a).name``); values outside [-1, 1] are clipped, NaN, inf or a
