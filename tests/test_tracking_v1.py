@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -18,6 +19,8 @@ from hsn_sim.envs.tracking.config import NO_PERTURBATIONS, ActionConfig, RewardC
 from hsn_sim.envs.tracking.motions import ReferenceBank, StartSampler
 from hsn_sim.envs.tracking.references import held, packaged_library, standing_pose
 from hsn_sim.envs.tracking.state import RefFrame, SimState
+
+ROOT = Path(__file__).resolve().parents[1]
 
 FIXED = TrackingConfig(sampling=SamplingConfig(adaptive=False))  # each single env keeps its own statistics
 NO_LOOP_CHANGE = {
@@ -119,6 +122,22 @@ def test_merged_changes_only_the_settings_named():
         base.merged({"termination": {"distnce": 0.3}})
     with pytest.raises(ValueError, match="unknown reward term"):
         base.merged({"reward": {"terms": [{"name": "posture", "weight": 1.0, "scale": 1.0}]}})
+
+
+@pytest.mark.parametrize("task_file", sorted((ROOT / "scripts" / "tracker_tasks").glob("*.yml")), ids=lambda p: p.name)
+def test_each_task_file_applies_to_the_shipped_policy_as_written(task_file):
+    from hsn_sim.commands.tracker import _resumed_task, _task_overrides
+
+    overrides = _task_overrides(str(task_file))
+    saved = json.loads((ROOT / "policies" / "tracker" / "policy.json").read_text())["task"]
+    before, after = _resumed_task(saved, overrides, str(task_file))
+    assert {d.split(".")[0] for d in before.differences(after)} <= set(overrides)
+    for section, settings in overrides.items():
+        if section == "reward":
+            assert after.reward.terms == tuple(Term(**t) for t in settings["terms"])
+            continue
+        for name, value in settings.items():
+            assert getattr(getattr(after, section), name) == (tuple(value) if isinstance(value, list) else value)
 
 
 def _states(n=1):
