@@ -1,4 +1,4 @@
-"""Is 120 Hz physics (4 steps per 30 Hz action) as good as 240 Hz for tracking? Three checks at each rate:
+"""Is 120 Hz physics (4 steps per 30 Hz action) as good as 240 Hz for tracking? Checks at each rate:
 
 - standing: the standing keyframe held 20 s, PD on it (zero action), from the exact pose and from
   initial states perturbed as in training (hinges +-0.05 rad, velocities +-0.1): share of episodes
@@ -7,9 +7,13 @@
   frame; seconds until the episode ends and mean body error over the first second (a reference the
   PD loop cannot follow at one rate but can at the other shows up here);
 - contact stability on the same clips: deepest foot penetration, largest contact force per body
-  weight, and MuJoCo warnings.
+  weight, and MuJoCo warnings;
+- with ``--policy``: that trained policy (the same weights at both rates) on the library's clips whose
+  names hold ``--match`` (default: runs), from each clip's first frame, no perturbations: the share
+  that lasts 3 s and the median of each episode's peak joint speed until it ends. This is the check
+  that decided against 120 Hz: there a running character's ankles and spine chatter.
 
-Usage: python scripts/physics_rate.py [--library LIB.npz] [--clips 60] [--json out.json]
+Usage: python scripts/physics_rate.py [--library LIB.npz] [--clips 60] [--policy P --match _run_] [--json out.json]
 """
 
 from __future__ import annotations
@@ -63,15 +67,48 @@ def episode(env: TrackingEnv, clip: int, seed: int, max_steps: int) -> dict:
     }
 
 
+def policy_on_clips(policy, library: MotionLibrary, match: str, hz: int, seconds: float = 3.0) -> dict:
+    """``policy`` tracking each clip of ``library`` with ``match`` in its name at ``hz``, in lockstep."""
+    from hsn_sim.envs.tracking.batch import TrackingBatch
+    from hsn_sim.envs.tracking.motions import ReferenceBank
+
+    task = policy.task.evaluation().merged({"physics": {"physics_hz": hz}})
+    bank = ReferenceBank(library, task.physics.control_hz)
+    steps = int(seconds * task.physics.control_hz)
+    clips = [k for k, c in enumerate(library.clips) if match in c.name and bank.length(k) > steps]
+    if not clips:
+        raise SystemExit(f"no clip of more than {seconds} s has {match!r} in its name")
+    batch = TrackingBatch(bank, task, len(clips), threads=1)
+    for i, k in enumerate(clips):
+        batch.reset_env(i, k, 0)
+    alive, peak = np.ones(len(clips), bool), np.zeros(len(clips))
+    obs = batch.observe()
+    for _ in range(steps):
+        out = batch.step(policy.act_batch(obs))
+        obs = batch.observe()
+        peak[alive] = np.maximum(peak[alive], np.abs(batch.qvel[alive, 6:]).max(1))
+        alive &= ~out["terminated"]
+    return {"clips": len(clips), "lasted_share": float(alive.mean()), "peak_joint_speed_median": float(np.median(peak))}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--library", help="real clips (MotionLibrary .npz); default: the packaged clips")
     parser.add_argument("--clips", type=int, default=60)
     parser.add_argument("--standing-episodes", type=int, default=20)
+    parser.add_argument("--policy", help="a trained Track-v1 policy to run at both rates on --match clips")
+    parser.add_argument("--match", default="_run_")
     parser.add_argument("--json")
     args = parser.parse_args()
-    clips = MotionLibrary.load(args.library) if args.library else packaged_library()
-    clips = clips.subset(args.clips)
+    policy = None
+    if args.policy:
+        from hsn_sim.rl.policy import TrackerPolicy
+
+        policy = TrackerPolicy.load(args.policy)
+        if policy.task is None:
+            parser.error(f"--policy {args.policy}: a Track-v0 policy; this compares Track-v1 rates")
+    full = MotionLibrary.load(args.library) if args.library else packaged_library()
+    clips = full.subset(args.clips)
     standing = MotionLibrary([held(standing_pose(), 20.0)])
     out = {}
     for hz in (240, 120):
@@ -92,6 +129,8 @@ def main() -> None:
             "physics_errors": int(sum(e["physics_error"] for e in tracks)),
             "clips": len(tracks),
         }
+        if policy is not None:
+            out[f"{hz} Hz"][f"policy_on_{args.match.strip('_')}"] = policy_on_clips(policy, full, args.match, hz)
     print(json.dumps(out, indent=1))
     if args.json:
         with open(args.json, "w") as f:

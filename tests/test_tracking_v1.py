@@ -230,7 +230,7 @@ def test_step_at_the_reference_end_is_refused_and_after_a_fall_warned(library):
 
 
 def test_standing_held_by_pd_alone():
-    """A standing reference: PD on it (zero action) stands 10 s at 120 Hz without perturbations."""
+    """A standing reference: PD on it (zero action) stands 10 s at the default rate without perturbations."""
     clip = held(standing_pose(), 10.0)
     assert np.all(clip.qvel == 0) and np.all(clip.body_vel == 0)
     env = TrackingEnv(MotionLibrary([clip]), FIXED.evaluation())
@@ -590,7 +590,7 @@ def test_the_controller_steps_a_track_v1_policy_in_its_own_task(library, tmp_pat
     generator = HierarchicalGenerator(packaged_bank(), InterpModel(Interpolator(InterpConfig())))
     c = Controller(generator, policy, goals=[[2.0, 0.0]], duration=5.0, config=ControllerConfig(rewind_seconds=0.0))
     assert isinstance(c.env, TrackingEnv)
-    assert c.env.config.physics.physics_hz == policy.task.physics.physics_hz == 120
+    assert c.env.config.physics.physics_hz == policy.task.physics.physics_hz == 240
     assert c.env.config.termination.distance == np.inf and c.env.config.perturbation.push_interval == (0.0, 0.0)
     for _ in range(5):
         c.step()

@@ -1,6 +1,6 @@
 """The tracking environment the controller steps: the one its policy was trained in.
 
-A Track-v1 policy (:class:`hsn_sim.envs.tracking.TrackingEnv`, 120 Hz) runs in its own task's settings
+A Track-v1 policy (:class:`hsn_sim.envs.tracking.TrackingEnv`) runs in its own task's settings
 as measured (no perturbations: the controller's pushes are its own); training a Track-v1 policy in the
 controller's loop (``task`` given, no policy) keeps the task's perturbations, so that recovery is
 practised there too. A Track-v0 policy, the zero policy and Track-v0 training in the loop run Track-v0

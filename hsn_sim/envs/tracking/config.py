@@ -16,7 +16,7 @@ import numpy as np
 @dataclass(frozen=True)
 class PhysicsConfig:
     control_hz: int = 30  # policy rate; the reference clips' frame rate
-    physics_hz: int = 120  # MuJoCo steps per second (4 per action)
+    physics_hz: int = 240  # MuJoCo steps per second (8 per action; at 120 a running character's ankles chatter)
 
     @property
     def substeps(self) -> int:

@@ -19,7 +19,7 @@ from hsn_sim.envs.tracking.vec_env import spaces
 class TrackingEnv(gym.Env):
     """DeepMimic-style motion tracking with the hsn_sim humanoid (``assets/humanoid.xml``) in MuJoCo.
 
-    The policy acts at 30 Hz; the physics runs at 120 Hz (4 steps per action, the implicitfast
+    The policy acts at 30 Hz; the physics runs at 240 Hz (8 steps per action, the implicitfast
     integrator). Every actuator is a PD position servo whose target is an offset around the
     reference pose, so that a zero action means "follow the reference"::
 
@@ -97,9 +97,11 @@ class TrackingEnv(gym.Env):
     ``reset`` returns ``clip`` and ``frame``.
 
     **Version history**: v1, a batched core (one source for this env and
-    :class:`~hsn_sim.envs.tracking.vec_env.BatchedTrackingEnv`), 120 Hz physics, a 0.5 m
-    termination, time-bin failure sampling, perturbations, the foot-slip term, settings in
-    ``TrackingConfig``. v0 (:mod:`hsn_sim.envs.track`): 240 Hz, 0.3 m, clip-level sampling.
+    :class:`~hsn_sim.envs.tracking.vec_env.BatchedTrackingEnv`), a 0.5 m termination, time-bin failure sampling, perturbations, the foot-slip term, settings in
+    ``TrackingConfig``; its default physics rate is 240 Hz since December 2026 (120 Hz before: there a
+    running character's ankles and spine chatter, ``scripts/physics_rate.py --policy``); a policy keeps
+    the rate it was saved with (``policy.json``). v0 (:mod:`hsn_sim.envs.track`): 240 Hz, 0.3 m,
+    clip-level sampling.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
