@@ -98,9 +98,10 @@ class TrackingEnv(gym.Env):
 
     **Version history**: v1, a batched core (one source for this env and
     :class:`~hsn_sim.envs.tracking.vec_env.BatchedTrackingEnv`), a 0.5 m termination, time-bin
-    failure sampling, perturbations, the foot-slip term, settings in ``TrackingConfig``; its default physics rate is 240 Hz since December 2026 (120 Hz before: there a
-    running character's ankles and spine chatter, ``scripts/physics_rate.py --policy``); a policy keeps
-    the rate it was saved with (``policy.json``). v0 (:mod:`hsn_sim.envs.track`): 240 Hz, 0.3 m,
+    failure sampling, perturbations, the foot-slip term, settings in ``TrackingConfig``; its default
+    physics rate is 240 Hz since December 2026 (120 Hz before: there a running character's ankles and
+    spine chatter, ``scripts/physics_rate.py --policy``); a policy keeps the rate it was saved with
+    (``policy.json``). v0 (:mod:`hsn_sim.envs.track`): 240 Hz, 0.3 m,
     clip-level sampling.
     """
 
