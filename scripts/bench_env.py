@@ -1,12 +1,14 @@
 """Benchmark: the tracking environments and PPO training on them, beside their references, in one run.
 
-Measures (one process; torch with one thread, as training runs):
+Measures (one process; torch with one thread, as Track-v0 trains, except in Track-v1's PPO updates, which
+take TrackerConfig.threads as its training does):
   - raw mj_step rate of the hsn_sim humanoid and of gymnasium's Humanoid-v5,
   - Track-v0 env steps/s with random actions (one env), split into physics and the env's own Python,
   - the batched Track-v1 env (N humanoids, physics threads) steps/s with random actions, split the same way,
   - SB3 PPO training env steps/s: Track-v0 on DummyVecEnv x 2 with its training settings, gymnasium's
     Humanoid-v5 the same way with the same network, and Track-v1's batched env with its training
-    settings (TrackerConfig's defaults), split per env step into physics, env Python and learner.
+    settings (TrackerConfig's defaults), split per env step into physics, env Python and learner;
+    Track-v0 once more with Track-v1's update threads, so that the ratio is also read at equal threads.
 The references are the packaged clips (no data needed) unless --library is given.
   With --net-arch W1,W2 (repeatable), Track-v1's PPO again with those hidden widths.
   With --loop N, N ControlTrack-v1 environments (the controller's loop, as training runs them: the
@@ -32,6 +34,7 @@ from hsn_sim.commands.common import widths_arg
 from hsn_sim.envs.library import MotionLibrary
 from hsn_sim.envs.tracking import BatchedTrackingEnv, TrackingConfig
 from hsn_sim.envs.tracking.references import packaged_library
+from hsn_sim.rl.train import UpdateThreads
 
 
 def raw_steps_per_second(model: mujoco.MjModel, seconds: float = 3.0) -> float:
@@ -93,8 +96,9 @@ def batched_rate(library: MotionLibrary, n_envs: int, steps: int) -> dict:
     }
 
 
-def ppo_v0_style(make, steps: int, net_arch) -> float:
-    """Track-v0's training settings (n_steps 2048, batch 512, 5 epochs) on DummyVecEnv x 2."""
+def ppo_v0_style(make, steps: int, net_arch, update_threads: int = 1) -> float:
+    """Track-v0's training settings (n_steps 2048, batch 512, 5 epochs) on DummyVecEnv x 2, torch with
+    ``update_threads`` in PPO's updates."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
@@ -102,9 +106,10 @@ def ppo_v0_style(make, steps: int, net_arch) -> float:
     model = PPO(
         "MlpPolicy", venv, n_steps=2048, batch_size=512, n_epochs=5, policy_kwargs={"net_arch": net_arch}, seed=0, verbose=0
     )
-    model.learn(4096)  # warm-up: first rollout and update
+    threads = UpdateThreads(update_threads)
+    model.learn(4096, callback=threads)  # warm-up: first rollout and update
     start = time.perf_counter()
-    model.learn(steps, reset_num_timesteps=False)
+    model.learn(steps, reset_num_timesteps=False, callback=threads)
     return steps / (time.perf_counter() - start)
 
 
@@ -134,10 +139,11 @@ def ppo_v1(library: MotionLibrary, n_envs: int, steps: int, net_arch: list[int] 
         seed=0,
         verbose=0,
     )
-    model.learn(2 * c.n_steps * n_envs)  # warm-up
+    threads = UpdateThreads(c.threads)
+    model.learn(2 * c.n_steps * n_envs, callback=threads)  # warm-up
     physics.seconds = env.seconds = 0.0
     start = time.perf_counter()
-    model.learn(steps, reset_num_timesteps=False)
+    model.learn(steps, reset_num_timesteps=False, callback=threads)
     total = time.perf_counter() - start
     done = model.num_timesteps - 2 * c.n_steps * n_envs
     return {
@@ -216,6 +222,10 @@ def main() -> None:
     out["ppo_ratio_track_over_humanoid_v5"] = out["ppo_steps_track_v0"] / out["ppo_steps_humanoid_v5"]
     out["ppo_track_v1_batched"] = ppo_v1(library, args.n_envs, args.ppo_steps * 4)
     out["ppo_ratio_v1_batched_over_v0"] = out["ppo_track_v1_batched"]["steps_per_s"] / out["ppo_steps_track_v0"]
+    threads = out["ppo_track_v1_batched"]["settings"]["threads"]
+    v0_threads = ppo_v0_style(lambda: gym.make("hsn_sim/Track-v0", motions=library), args.ppo_steps, net, threads)
+    out[f"ppo_steps_track_v0_update_threads_{threads}"] = v0_threads
+    out["ppo_ratio_v1_batched_over_v0_same_threads"] = out["ppo_track_v1_batched"]["steps_per_s"] / v0_threads
     for widths in args.net_arch:
         out[f"ppo_track_v1_batched_{'-'.join(map(str, widths))}"] = ppo_v1(library, args.n_envs, args.ppo_steps * 4, widths)
     if args.loop:

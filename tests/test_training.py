@@ -384,3 +384,35 @@ def test_act_batch_gives_sb3_predicts_actions():
     sampled, _ = policy.model.predict(normalized, deterministic=False)
     torch.manual_seed(7)
     np.testing.assert_array_equal(policy.act_batch(obs, deterministic=False), sampled)
+
+
+def test_update_threads_gives_torch_its_threads_in_updates_and_one_while_collecting():
+    """UpdateThreads: PPO's update runs with the run's threads, the rollout with one (where the physics pool
+    has the cores); the counts are read inside PPO's own collect and train."""
+    import gymnasium as gym
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+
+    from hsn_sim.rl.train import UpdateThreads
+
+    seen = {"collect": set(), "train": set()}
+
+    class Record(BaseCallback):
+        def _on_step(self) -> bool:
+            seen["collect"].add(torch.get_num_threads())
+            return True
+
+    class RecordingPPO(PPO):
+        def train(self) -> None:
+            seen["train"].add(torch.get_num_threads())
+            super().train()
+
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(3)  # neither count: both phases must set theirs
+        model = RecordingPPO("MlpPolicy", gym.make("Pendulum-v1"), n_steps=16, batch_size=16, n_epochs=1, seed=0)
+        model.learn(48, callback=CallbackList([UpdateThreads(2), Record()]))
+    finally:
+        torch.set_num_threads(before)
+    assert seen == {"collect": {1}, "train": {2}}

@@ -103,6 +103,8 @@ def _change_run_settings(run: Path, args, log_folder: Path, cache: Path) -> None
         changed["eval_motions"] = _library_path(args.eval_motions, "held_out", log_folder, cache)
     if args.learning_rate:
         changed["learning_rate"] = args.learning_rate
+    if args.threads:
+        changed["threads"] = args.threads
     if args.ray:
         changed.update(ray=args.ray, **({"ray_workers": args.ray_workers} if args.ray_workers else {}))
     if args.controller_envs is not None:
@@ -144,6 +146,7 @@ def cmd_train_tracker(args) -> int:
         **({"n_steps": max(ROLLOUT_SAMPLES // args.n_envs, 8)} if v1 and args.n_envs else {}),
         **({} if v1 else {"n_steps": 2048, "batch_size": 512, "n_epochs": 5, "gamma": 0.95, "learning_rate": 5e-5}),
         seed=args.seed,
+        **({"threads": args.threads} if args.threads else {}),
         log_folder=str(log_folder),
         device=args.device,
         **({} if v1 else {"phase_obs": args.phase, "far_frames": args.far_frames}),  # Track-v1's: in its task, below
@@ -178,7 +181,7 @@ def cmd_train_tracker(args) -> int:
         motions_path = _library_path(args.motions, "train", log_folder, cache) if args.motions else None
         eval_path = _library_path(args.eval_motions, "held_out", log_folder, cache) if args.eval_motions else None
         resume = str(run_from_policy(Path(resume), log_folder, motions_path, eval_path, str(cache)))
-    changes = (args.motions, args.eval_motions, args.learning_rate, args.task, args.ray)
+    changes = (args.motions, args.eval_motions, args.learning_rate, args.task, args.ray, args.threads)
     loop_changes = (args.controller_envs, args.controller_exclude_styles, args.controller_style, args.controller_packaged_envs)
     if resume and (any(changes) or any(c is not None for c in loop_changes)):
         _change_run_settings(Path(resume), args, log_folder, cache)
@@ -329,6 +332,12 @@ def add_parsers(train, evaluate, export) -> None:
         "samples: n_steps = 4096 / N; v0: 2)",
     )
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--threads",
+        type=int,
+        help="Track-v1: cores the run uses, its physics threads and torch's in PPO's updates (default 2; give two "
+        "runs sharing 2 cores 1 each; with --resume the run goes on with that many)",
+    )
     p.add_argument(
         "--resume",
         help="run folder to continue from its newest checkpoint, or an exported policy (a milestone in policies/) to "

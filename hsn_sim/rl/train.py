@@ -28,8 +28,10 @@ of the dataset cache): ``hsn_sim/ControlTrack-v1`` beside the batched Track-v1 o
 ``hsn_sim/ControlTrack-v0``, where the evaluation then runs too.
 ``ray`` (``--ray ADDRESS|local --ray-workers W``) collects the rollouts on a Ray cluster instead:
 W actors of ``n_envs`` environments each, one VecEnv of W x ``n_envs`` to the same learner
-(:mod:`hsn_sim.rl.ray_env`). Training uses one torch thread (two stalled PPO's updates on a 2-core machine). Track-v0 runs a
-DummyVecEnv: on a small CPU machine a SubprocVecEnv's pipe round trips cost more than they save.
+(:mod:`hsn_sim.rl.ray_env`). Track-v1's ``threads`` are the cores a run uses: the batched env's physics
+threads, and torch's in PPO's updates (:class:`UpdateThreads`; one while collecting); give two runs on a
+2-core machine one each, since torch's threads stall when another process holds a core. Track-v0 trains
+with one torch thread and runs a DummyVecEnv: on a small CPU machine a SubprocVecEnv's pipe round trips cost more than they save.
 """
 
 from __future__ import annotations
@@ -80,7 +82,7 @@ class TrackerConfig:
     task: dict | None = None  # Track-v1's TrackingConfig.to_dict() (default: TrackingConfig())
     timesteps: int = 2_000_000
     n_envs: int = 64
-    threads: int = 2  # physics threads of the batched env
+    threads: int = 2  # Track-v1: the batched env's physics threads and torch's in PPO's updates
     seed: int = 0
     log_folder: str = "runs"
     learning_rate: float = 1e-4
@@ -601,7 +603,7 @@ def train_tracker(
     else:
         model.learn(
             total_timesteps=remaining,
-            callback=CallbackList([checkpoints, evaluator, *ray_callbacks(config)]),
+            callback=CallbackList([checkpoints, evaluator, *ray_callbacks(config), *update_threads(config)]),
             reset_num_timesteps=not resume,
             progress_bar=progress_bar,
             tb_log_name="PPO",
@@ -614,12 +616,34 @@ def train_tracker(
     return run
 
 
+def update_threads(config: TrackerConfig) -> list[BaseCallback]:
+    return [UpdateThreads(config.threads)] if config.env_id == ENV_ID else []  # Track-v0 keeps one thread
+
+
 def ray_callbacks(config: TrackerConfig) -> list[BaseCallback]:
     if not config.ray:
         return []
     from hsn_sim.rl.ray_env import RestartCount
 
     return [RestartCount()]
+
+
+class UpdateThreads(BaseCallback):
+    """Torch's threads: ``threads`` in PPO's update (its minibatches are most of a step's cost), one while
+    collecting, where each forward pass is small and the physics thread pool has the cores."""
+
+    def __init__(self, threads: int):
+        super().__init__()
+        self.threads = threads
+
+    def _on_rollout_start(self) -> None:
+        torch.set_num_threads(1)
+
+    def _on_rollout_end(self) -> None:
+        torch.set_num_threads(self.threads)
+
+    def _on_step(self) -> bool:
+        return True
 
 
 def start_sampler(envs):
