@@ -637,3 +637,24 @@ def test_variance_within_labels_by_hand():
     assert variance_within_labels(outputs, ["a", "b", "c"])[1] == 0
     with pytest.raises(ValueError, match="one label each"):
         variance_within_labels(outputs, ["a", "b"])
+
+
+def test_a_moving_average_of_the_weights_is_saved_and_resumes_exactly(dataset, imported, tmp_path):
+    """With ema_decay, model.pt holds the averaged weights (not the last step's), and a resumed run
+    continues the average exactly."""
+    cache = imported[0]
+    config = StyleTrainConfig(cache=str(cache), epochs=2, fraction=0.02, stride=60, ema_decay=0.5, log_folder=str(tmp_path / "a"))
+    run_a = train_style(config, progress=False, net_config=TINY)
+    config_b = StyleTrainConfig(**{**config.__dict__, "epochs": 1, "log_folder": str(tmp_path / "b")})
+    run_b = train_style(config_b, progress=False, net_config=TINY)
+    run_b = train_style(StyleTrainConfig(**{**config_b.__dict__, "epochs": 2}), resume=str(run_b), progress=False)
+    a, b = StyleModel.load(run_a / "model.pt"), StyleModel.load(run_b / "model.pt")
+    assert a.meta["ema_decay"] == 0.5
+    state = torch.load(run_a / "last.pt", weights_only=False)
+    averaged = {k.removeprefix("module."): v for k, v in state["averaged"].items() if k.startswith("module.")}
+    differs = False
+    for (name, pa), pb in zip(a.net.state_dict().items(), b.net.state_dict().values(), strict=True):
+        torch.testing.assert_close(pa, pb, rtol=0, atol=0, msg=name)
+        torch.testing.assert_close(pa, averaged[name], rtol=0, atol=0, msg=name)
+        differs |= not torch.equal(pa, state["net"][name])
+    assert differs  # the last step's weights are not what was saved

@@ -35,6 +35,7 @@ def cmd_train_style(args) -> int:
         discriminator_weight=args.discriminator_weight,
         discriminator_labels=args.discriminator_labels,
         init_model=args.init_model,
+        ema_decay=args.ema_decay,
         seed=args.seed,
         device=args.device,
         log_folder=args.log_folder,
@@ -310,6 +311,12 @@ def add_parsers(sub, train, evaluate) -> None:
         help="the discriminator's outputs: one per style (default), per style and content pair, or per style and per content",
     )
     p.add_argument("--init-model", help="start from this style model's weights and feature statistics")
+    p.add_argument(
+        "--ema-decay",
+        type=float,
+        default=0.0,
+        help="save a moving average of the weights, this decay per step (e.g. 0.995; default 0: the last step's)",
+    )
     _training_run_options(p, "style")
     p.set_defaults(func=cmd_train_style)
 

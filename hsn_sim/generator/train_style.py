@@ -12,7 +12,9 @@ and ``style_adversary`` (gradient-reversal weights of a style adversary on the c
 a content adversary on the clip's style code) and ``discriminator_weight`` (the weight of a
 label-conditioned real/fake discriminator's term on the transfer outputs). ``init_model`` starts the
 network from a saved model's weights (layers it lacks, a new style modulation, start as in a new
-network) and its feature statistics.
+network) and its feature statistics. ``ema_decay`` saves an exponential moving average of the network's
+weights (torch's ``AveragedModel``, as GANs' generators are kept) instead of the last step's, so that a
+snapshot does not depend on where in the adversarial game's swing an epoch ended.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from pathlib import Path
 import numpy as np
 import torch
 from torch import nn
+from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 
 from hsn_sim.data.dataset import Dataset
 from hsn_sim.generator.features import Normalizer, window_features
@@ -58,6 +61,7 @@ class StyleTrainConfig:
     discriminator_learning_rate: float = 2e-4
     discriminator_labels: str = "style"  # the discriminator's outputs: see DISCRIMINATOR_LABELS
     init_model: str | None = None  # start from this model file's weights and feature statistics
+    ema_decay: float = 0.0  # save a moving average of the weights with this decay per step (0: the last step's)
     seed: int = 0
     device: str = "cpu"
     log_folder: str = "runs"
@@ -178,6 +182,7 @@ def train_style(
         discriminator = StyleDiscriminator(d_labels.classes())
         d_optimizer = torch.optim.Adam(discriminator.parameters(), lr=config.discriminator_learning_rate, betas=(0.5, 0.999))
     scheduler = torch.optim.lr_scheduler.ExponentialLR(optimizer, gamma=config.lr_decay)
+    averaged = AveragedModel(net, multi_avg_fn=get_ema_multi_avg_fn(config.ema_decay)) if config.ema_decay else None
     generator = torch.Generator().manual_seed(config.seed)
     start_epoch, seconds = 0, 0.0
     if resume and (run / "last.pt").is_file():
@@ -187,6 +192,8 @@ def train_style(
         if discriminator is not None:
             discriminator.load_state_dict(state["discriminator"])
             d_optimizer.load_state_dict(state["d_optimizer"])
+        if averaged is not None:
+            averaged.load_state_dict(state["averaged"])
         optimizer.load_state_dict(state["optimizer"])
         scheduler.load_state_dict(state["scheduler"])
         generator.set_state(state["generator"])
@@ -224,6 +231,8 @@ def train_style(
             optimizer.zero_grad()
             terms["total"].backward()
             optimizer.step()
+            if averaged is not None:
+                averaged.update_parameters(net)
             if discriminator is not None:
                 d_optimizer.zero_grad()
                 real, fake = d_labels.real(idx), d_labels.fake(idx, pair)
@@ -248,6 +257,7 @@ def train_style(
                     if discriminator is not None
                     else {}
                 ),
+                **({"averaged": averaged.state_dict()} if averaged is not None else {}),
                 "optimizer": optimizer.state_dict(),
                 "scheduler": scheduler.state_dict(),
                 "generator": generator.get_state(),
@@ -272,11 +282,13 @@ def train_style(
             "content_adversary": config.content_adversary,
             "style_adversary": config.style_adversary,
             "discriminator_weight": config.discriminator_weight,
+            "ema_decay": config.ema_decay,
             "init_model": Path(config.init_model).name if config.init_model else None,  # no machine paths in a shipped file
             "seconds": seconds + time.time() - began,
             "seed": config.seed,
         }
-        trained = StyleModel(copy.deepcopy(net).eval(), normalizer, meta=meta)
+        saved = averaged.module if averaged is not None else net
+        trained = StyleModel(copy.deepcopy(saved).eval(), normalizer, meta=meta)
         trained.save(run / "model.pt")
         if config.snapshot_every and (epoch + 1) % config.snapshot_every == 0:
             trained.save(run / f"epoch_{epoch + 1}.pt")
