@@ -433,11 +433,12 @@ def test_a_resume_goes_on_at_a_changed_learning_rate_and_logs_it(tmp_path):
     run.mkdir()
     (run / "config.yml").write_text(yaml.safe_dump({"motions": "a.npz", "learning_rate": 2e-4, "timesteps": 100}))
     args = argparse.Namespace(
-        motions=None, eval_motions=None, learning_rate=1e-4, task=None, ray=None, ray_workers=None, **NO_LOOP_CHANGE
-    )
+        motions=None, eval_motions=None, learning_rate=1e-4, task=None, ray=None, ray_workers=None, threads=1,
+        **NO_LOOP_CHANGE,
+    )  # fmt: skip
     _change_run_settings(run, args, tmp_path, tmp_path)
     config = saved_config(run, None)
-    assert config.learning_rate == 1e-4 and config.motions == "a.npz"
+    assert config.learning_rate == 1e-4 and config.motions == "a.npz" and config.threads == 1
     assert learning_rate_schedule(config)(0.5) == pytest.approx(0.5e-4)
     assert "'learning_rate': 0.0001" in (run / "changes.log").read_text()
 
@@ -456,8 +457,9 @@ def test_a_resume_goes_on_with_changed_task_settings_but_keeps_its_observation(t
     task = tmp_path / "task.yml"
     task.write_text("termination: {distance: 0.3}\nreward:\n  terms:\n  - {name: body_position, weight: 1.0, scale: 100.0}\n")
     args = argparse.Namespace(
-        motions=None, eval_motions=None, learning_rate=None, task=str(task), ray=None, ray_workers=None, **NO_LOOP_CHANGE
-    )
+        motions=None, eval_motions=None, learning_rate=None, task=str(task), ray=None, ray_workers=None, threads=None,
+        **NO_LOOP_CHANGE,
+    )  # fmt: skip
     _change_run_settings(run, args, tmp_path, tmp_path)
     tracking = saved_config(run, None).tracking
     assert tracking.termination.distance == 0.3 and tracking.reward.names == ("body_position",)
@@ -481,7 +483,7 @@ def test_a_resume_goes_on_with_environments_in_the_controllers_loop(tmp_path):
     saved = {"motions": "a.npz", "timesteps": 100, "n_envs": 64, "controller_cache": "hsn_sim"}  # as exported
     (run / "config.yml").write_text(yaml.safe_dump(saved))
     args = argparse.Namespace(
-        motions=None, eval_motions=None, learning_rate=None, task=None, ray=None, ray_workers=None,
+        motions=None, eval_motions=None, learning_rate=None, task=None, ray=None, ray_workers=None, threads=None,
         controller_envs=2, controller_exclude_styles=(), controller_style="random", controller_packaged_envs=1,
     )  # fmt: skip
     _change_run_settings(run, args, tmp_path, tmp_path / "cache")

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import pickle
+import zipfile
 
 import numpy as np
 import pytest
@@ -100,6 +101,10 @@ def test_export_load_and_evaluate(tiny_run, tmp_path):
         tmp_path / "policy",
         {"future_frames": 2, "termination_distance": 0.3},
     )
+    with zipfile.ZipFile(folder / "model.zip") as z:  # no folder of the training machine in the file
+        assert json.loads(z.read("data"))["tensorboard_log"] is None
+    with zipfile.ZipFile(run / "best_model.zip") as z:
+        assert json.loads(z.read("data"))["tensorboard_log"]
     policy = TrackerPolicy.load(folder)
     library = MotionLibrary.load(root / "lib.npz")
     report = evaluate_tracker(policy, library, videos=tmp_path / "videos", progress=False)
@@ -311,8 +316,9 @@ def test_a_policy_started_under_larger_action_scales_keeps_its_pd_targets(tiny_r
     before = PPO.load(checkpoint).policy.optimizer.state_dict()["state"]
     (tmp_path / "task.yml").write_text("action: {fraction: 0.4, high: 1.2}\n")
     args = argparse.Namespace(
-        motions=None, eval_motions=None, learning_rate=None, task=str(tmp_path / "task.yml"), ray=None, ray_workers=None
-    )
+        motions=None, eval_motions=None, learning_rate=None, task=str(tmp_path / "task.yml"), ray=None, ray_workers=None,
+        threads=None,
+    )  # fmt: skip
     args.__dict__.update(
         dict.fromkeys(("controller_envs", "controller_exclude_styles", "controller_style", "controller_packaged_envs"))
     )

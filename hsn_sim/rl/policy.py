@@ -158,12 +158,17 @@ class TrackerPolicy:
 
 
 def export_policy(model_zip: Path, stats: Path, out: Path, config: dict, extra: dict | None = None) -> Path:
-    """Copy a trained model and its statistics into a self-describing policy folder."""
+    """Copy a trained model and its statistics into a self-describing policy folder (the model re-saved
+    without SB3's ``tensorboard_log``, a folder of the machine that trained it)."""
     missing = [str(p) for p in (model_zip, stats) if not Path(p).is_file()]
     if missing:  # checked before the folder is made, so a failed export leaves nothing behind
         raise FileNotFoundError(f"cannot export: {', '.join(missing)} not found")
+    from stable_baselines3 import PPO
+
     out.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(model_zip, out / "model.zip")
+    model = PPO.load(model_zip, device="cpu")
+    model.tensorboard_log = None
+    model.save(out / "model.zip")
     shutil.copyfile(stats, out / "vecnormalize.pkl")
     env_id = config.get("env_id", V0_ENV_ID)
     if env_id == ENV_ID:
