@@ -8,6 +8,8 @@
 - env: raw mj_step, Track-v0 and the batched Track-v1 env with random actions, and PPO env steps/s on
   Track-v1's batched env beside Track-v0 (DummyVecEnv x 2) and gymnasium's Humanoid-v5 with the same
   network, all in one process one after the other (scripts/bench_env.py);
+- learner: PPO's update alone per env step, Track-v1's settings beside one change each (threads,
+  minibatch, epochs, widths; scripts/bench_learner.py);
 - controller: the real-time factor of the whole loop over a 60 s scenario.
 
 This machine is noisy: read ratios, which are measured side by side. Another training process on the
@@ -40,6 +42,7 @@ def commands(args, out: Path) -> dict[str, list[str]]:
         "env": py
         + [str(HERE / "bench_env.py"), "--json", str(out / "env.json")]
         + (["--library", args.library] if args.library else []),
+        "learner": py + [str(HERE / "bench_learner.py"), "--json", str(out / "learner.json")],
         "controller": py + [str(HERE / "eval_controller.py"), "--benchmark", "--json", str(out / "controller.json")],
     }
 
@@ -83,10 +86,20 @@ def summary(name: str, r: dict) -> list[tuple[str, str]]:
             ("PPO steps/s: Humanoid-v5, DummyVecEnv x 2", f"{r['ppo_steps_humanoid_v5']:.0f}"),
             ("PPO steps/s: Track-v1, batched", f"{p['steps_per_s']:.0f}"),
             ("PPO Track-v1 batched / Track-v0", f"{r['ppo_ratio_v1_batched_over_v0']:.2f}x"),
+            ("the same, Track-v0 with the same update threads", f"{r['ppo_ratio_v1_batched_over_v0_same_threads']:.2f}x"),
             (
                 "Track-v1 PPO us/step: physics / env Python / learner",
                 f"{p['physics_us_per_step']:.0f} / {p['env_python_us_per_step']:.0f} / {p['learner_us_per_step']:.0f}",
             ),
+        ]
+    if name == "learner":
+        return [
+            (
+                f"PPO update us/step: {v['threads']} threads, minibatch {v['batch_size']}, {v['n_epochs']} epochs, "
+                f"{'-'.join(map(str, v['net_arch']))}",
+                f"{v['update_us_per_env_step']:.0f}",
+            )
+            for v in r["rows"]
         ]
     if name == "controller":
         t = r["totals"]
@@ -103,7 +116,8 @@ def main() -> None:
     parser.add_argument("--ik-clips", type=int, default=300)
     parser.add_argument("--library", help="motion library for the env benchmark (default: its own)")
     parser.add_argument(
-        "--only", help="comma-separated: import, ik, generation, env, controller (updates those entries of an existing JSON)"
+        "--only",
+        help="comma-separated: import, ik, generation, env, learner, controller (updates those entries of an existing JSON)",
     )
     args = parser.parse_args()
     figures: dict = {"load_average_at_start": os.getloadavg()[0], "cpus": os.cpu_count()}
