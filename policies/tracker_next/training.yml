@@ -4,7 +4,12 @@ env_id: hsn_sim/Track-v1
 task:
   physics:
     control_hz: 30
-    physics_hz: 120
+    physics_hz: 240
+  action:
+    fraction: 0.25
+    low: 0.15
+    high: 0.6
+    velocity_lead: 0.0
   observation:
     future_frames: 2
     far_frames:
@@ -66,7 +71,7 @@ task:
   episode_seconds: 10.0
 timesteps: 244000000
 n_envs: 64
-threads: 2
+threads: 1
 seed: 0
 log_folder: runs
 learning_rate: 2.44e-05
