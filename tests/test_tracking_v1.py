@@ -289,6 +289,27 @@ def test_start_sampler_follows_failures_with_a_uniform_floor(library):
     assert in_bin == pytest.approx(p[b], abs=0.03)
 
 
+def test_weight_failures_lets_a_clips_weight_scale_its_failure_share(library):
+    weights = np.ones(len(library))
+    weights[2] = 3.0
+    bank = ReferenceBank(MotionLibrary(library.clips, weights), 30)
+    episodes = [(1, 0, 40, True), (2, 0, 40, True)]  # both failed in their bin 1, bin 0 attempted too
+    plain = StartSampler(bank, SamplingConfig(uniform_share=0.25, preceding_weight=0.5), 30)
+    weighted = StartSampler(bank, SamplingConfig(uniform_share=0.25, preceding_weight=0.5, weight_failures=True), 30)
+    for sampler in (plain, weighted):
+        sampler.record(episodes)
+    share = {}
+    for name, sampler in (("plain", plain), ("weighted", weighted)):
+        p = sampler.probabilities() - 0.25 * sampler.base  # the failure share alone
+        share[name] = [p[sampler.clip_first_bin[k] : sampler.clip_last_bin[k] + 1].sum() for k in (1, 2)]
+    # each clip's bins score 1/2 + 0.5/2; plain: the two clips halve the 0.75
+    assert share["plain"] == pytest.approx([0.375, 0.375])
+    # weighted: scores x base; clip 2's bins have 3x clip 1's base if both clips have as many bins
+    ratio = weighted.base[weighted.clip_first_bin[2]] / weighted.base[weighted.clip_first_bin[1]]
+    assert share["weighted"] == pytest.approx([0.75 / (1 + ratio), 0.75 * ratio / (1 + ratio)])
+    assert ratio == pytest.approx(3.0 * plain.clip_bins[1] / plain.clip_bins[2])
+
+
 def test_a_clip_of_weight_zero_never_starts_an_episode_whatever_its_failures(library):
     config = SamplingConfig(uniform_share=0.25, preceding_weight=0.5)
     old = StartSampler(ReferenceBank(library, 30), config, 30)

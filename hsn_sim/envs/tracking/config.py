@@ -117,6 +117,9 @@ class SamplingConfig:
     uniform_share: float = 0.3  # of the start probability spread evenly over all bins
     preceding_weight: float = 0.5  # a failure also raises the bin before it: the cause often comes earlier
     memory_episodes: int = 20_000  # failure statistics decay over about this many episode ends
+    # the failure share by failure rate x clip weight, so that a library's weights steer all the starts
+    # (False: by failure rate alone, whatever the weight, as BeyondMimic)
+    weight_failures: bool = False
 
     def __post_init__(self):
         if not 0.0 < self.uniform_share <= 1.0:

@@ -71,8 +71,8 @@ class StartSampler:
     """Episode starts over 1 s bins of every clip. A bin's base probability is its clip's weight shared
     by the clip's bins; with ``adaptive``, ``1 - uniform_share`` of the probability follows each bin's
     failure rate (a failure counts in its bin and, by ``preceding_weight``, the bin before), whatever
-    its clip's weight, except that a clip of weight 0 never starts an episode (its statistics, taken over
-    from an earlier library, stay)."""
+    its clip's weight (with ``weight_failures``: failure rate x base probability), except that a clip of
+    weight 0 never starts an episode (its statistics, taken over from an earlier library, stay)."""
 
     def __init__(self, bank: ReferenceBank, config: SamplingConfig, control_hz: int):
         self.config = config
@@ -114,6 +114,8 @@ class StartSampler:
         p = self.base
         if self.config.adaptive and self.failures.any():
             rate = np.where(self.base > 0, self.failures / (self.attempts + 1.0), 0.0)  # a prior of one success
+            if self.config.weight_failures:
+                rate = rate * self.base
             if rate.any():
                 u = self.config.uniform_share
                 p = u * self.base + (1.0 - u) * rate / rate.sum()
