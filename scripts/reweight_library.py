@@ -1,8 +1,9 @@
 """Change how often a tracker library's clips are sampled: multiply the weights of the clips whose names
 contain a pattern, e.g. to train more on a content that fails. Weights are per clip and set the
 sampler's weight-proportional part of the episode starts (``uniform_share``, 30 % by default); the
-rest follows the 1 s bins' failure rates whatever the weights, except that a clip of weight 0 is
-never started. The share printed is of the weights, not of the starts.
+rest follows the 1 s bins' failure rates whatever the weights (with the task's ``sampling:
+weight_failures: true``, failure rate x weight, so that the weights steer all the starts), except
+that a clip of weight 0 is never started. The share printed is of the weights, not of the starts.
 
     python scripts/reweight_library.py LIB.npz -o OUT.npz --scale _run_=4 --scale _walk-back_=3
 """

@@ -1,10 +1,15 @@
-motions: v1_train_ctrl40_runs4_restyled_kf5.npz
-eval_motions: v1_validation.npz
+motions: train_packaged.npz
+eval_motions: validation.npz
 env_id: hsn_sim/Track-v1
 task:
   physics:
     control_hz: 30
-    physics_hz: 120
+    physics_hz: 240
+  action:
+    fraction: 0.25
+    low: 0.15
+    high: 0.6
+    velocity_lead: 0.0
   observation:
     future_frames: 2
     far_frames:
@@ -66,7 +71,7 @@ task:
   episode_seconds: 10.0
 timesteps: 244000000
 n_envs: 64
-threads: 2
+threads: 1
 seed: 0
 log_folder: runs
 learning_rate: 2.44e-05
@@ -89,6 +94,7 @@ controller_envs: 16
 controller_cache: hsn_sim
 controller_excluded_styles: []
 controller_style: random
+controller_packaged_envs: 2
 controller_termination: 0.5
 init_from: exp_56M
 checkpoint_every: 1000000

@@ -67,8 +67,9 @@ class TrackingEnv(gym.Env):
     ============  ======  =====  ===========================================================
 
     **Starting state**: a reference frame (reference state initialisation) at a bin of 1 s of a clip,
-    30 % of the starts by the clips' weights and 70 % by the bins' failure rates (a clip of weight 0
-    never starts; :class:`~hsn_sim.envs.tracking.motions.StartSampler`), or
+    30 % of the starts by the clips' weights and 70 % by the bins' failure rates (``weight_failures``: by
+    failure rate x weight; a clip of weight 0 never starts;
+    :class:`~hsn_sim.envs.tracking.motions.StartSampler`), or
     ``reset(options={"clip": k, "frame": f})``; hinges get uniform noise of +-0.05 rad and velocities
     +-0.1, the floor's friction is drawn from [0.5, 1.25] and every body's mass and inertia are
     scaled by one factor from [0.9, 1.1]. Pushes: every 1-3 s the pelvis velocity changes by up to
