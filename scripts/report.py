@@ -43,7 +43,7 @@ from hsn_sim.generator.evaluate_interp import linear_transition, per_frame_error
 from hsn_sim.generator.evaluate_style import (
     WindowClassifier,
     _labelled,
-    diversity,
+    diversity_per_content,
     feasibility_of,
     frechet_distance,
     full_windows,
@@ -108,6 +108,7 @@ def fig4a_diversity(args, ds: Dataset, report: dict, models: dict, held_out) -> 
     with timed("fig4a diversity"):
         loaders = {"ours": StyleModel.load, "deepsyn": DeepSyn.load, "quaternet": QuaterNet.load}
         fig4a: dict = {name: {} for name in models}
+        at_full: dict[str, np.ndarray] = {}
         for name, load in loaders.items():
             for pct in FRACTIONS:
                 if pct == 100:
@@ -124,11 +125,31 @@ def fig4a_diversity(args, ds: Dataset, report: dict, models: dict, held_out) -> 
                             fig4a[name][pct] = earlier
                         continue
                     model = load(folder / "model.pt")
-                fig4a[name][pct] = diversity(
+                spreads = diversity_per_content(
                     model, ds, held_out, args.diversity_contents, args.diversity_samples, np.random.default_rng(args.seed)
                 )
+                fig4a[name][pct] = float(spreads.mean())
+                if pct == 100:
+                    at_full[name] = spreads
         report["fig4a_diversity_m"] = fig4a
+        report["fig4a_at_100"] = paired_spreads(at_full)
         plot_fig4a(fig4a, Path(args.out) / "images" / "report_fig4a_diversity.png")
+
+
+def paired_spreads(spreads: dict[str, np.ndarray]) -> dict:
+    """Each model's diversity at 100 % with its standard error over the content windows, and ours minus
+    each baseline paired per content (the models saw the same content and style windows): the protocol's
+    own noise, so that a difference can be read against it."""
+    def se(x: np.ndarray) -> float:
+        return float(x.std(ddof=1) / np.sqrt(len(x)))
+
+    out: dict = {"contents": len(spreads["ours"])}
+    for name, s in spreads.items():
+        out[name] = {"mean_m": float(s.mean()), "se_m": se(s)}
+        if name != "ours":
+            d = spreads["ours"] - s
+            out[name].update(ours_minus_m=float(d.mean()), ours_minus_se_m=se(d), ours_higher_share=float(np.mean(d > 0)))
+    return out
 
 
 def short_tables(args, ds: Dataset, report: dict, models: dict, held_out, train_w, rng: np.random.Generator) -> None:

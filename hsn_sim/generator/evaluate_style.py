@@ -132,6 +132,14 @@ def diversity(
 ) -> float:
     """Mean over ``contents`` random content windows of the std over ``samples`` outputs (random style
     windows) of root-relative joint coordinates (m), averaged over joints, coordinates and frames."""
+    return float(np.mean(diversity_per_content(model, ds, windows, contents, samples, rng)))
+
+
+def diversity_per_content(
+    model, ds: Dataset, windows: list[Window], contents: int, samples: int, rng: np.random.Generator
+) -> np.ndarray:
+    """The spreads that :func:`diversity` averages, one per content window, in draw order: two models
+    given generators in the same state get the same content and style windows, so their spreads pair."""
     spreads = []
     picks = rng.choice(len(windows), min(contents, len(windows)), replace=False)
     for c in progress(picks, desc=f"diversity ({samples} styles each)", unit=" contents", leave=False):
@@ -139,7 +147,7 @@ def diversity(
         styles = rng.choice(len(windows), samples, replace=False)
         outs = np.stack([root_relative(model.transfer(x, ds.window_motion(windows[s])).positions) for s in styles])
         spreads.append(outs.std(axis=0).mean())
-    return float(np.mean(spreads))
+    return np.array(spreads)
 
 
 def variance_within_labels(outputs: np.ndarray, labels: list) -> tuple[float, float]:
