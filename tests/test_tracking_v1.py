@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import hsn_sim  # noqa: F401  (registers the environments)
-from hsn_sim.envs.library import MotionLibrary
+from hsn_sim.envs.library import CLIP_FIELDS, MotionLibrary
 from hsn_sim.envs.tracking import BatchedTrackingEnv, TrackingConfig, TrackingEnv
 from hsn_sim.envs.tracking import rewards as R
 from hsn_sim.envs.tracking.config import NO_PERTURBATIONS, ActionConfig, RewardConfig, SamplingConfig, Term, TerminationConfig
@@ -268,6 +268,18 @@ def test_a_velocity_lead_moves_the_pd_targets_ahead_and_cuts_the_servos_lag(libr
     assert lag[0.067] < 0.6 * lag[0.0], lag
     with pytest.raises(ValueError, match="velocity_lead is in seconds"):
         ActionConfig(velocity_lead=1.0)
+
+
+def test_bank_and_library_hold_one_copy_of_the_frames(library):
+    clips = [dataclasses.replace(c, **{f: getattr(c, f).copy() for f in CLIP_FIELDS}) for c in library.clips]
+    before = [{f: getattr(c, f).copy() for f in CLIP_FIELDS} for c in clips]
+    bank = ReferenceBank(MotionLibrary(clips), 30)
+    for k, (clip, values) in enumerate(zip(clips, before)):
+        for field in CLIP_FIELDS:
+            assert np.shares_memory(getattr(clip, field), getattr(bank, field)), (k, field)
+            assert np.array_equal(getattr(clip, field), values[field]), (k, field)
+            g = bank.start[k] + len(clip) - 1
+            assert np.array_equal(getattr(bank, field)[g], values[field][-1]), (k, field)
 
 
 def test_start_sampler_follows_failures_with_a_uniform_floor(library):

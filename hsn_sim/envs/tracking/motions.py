@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hsn_sim.envs.library import Clip, MotionLibrary
+from hsn_sim.envs.library import CLIP_FIELDS, Clip, MotionLibrary
 from hsn_sim.envs.tracking.config import SamplingConfig
 from hsn_sim.envs.tracking.state import RefFrame
 
@@ -14,8 +14,9 @@ MIN_FRAMES_LEFT = 2  # an episode starts at least this many frames before its cl
 
 
 class ReferenceBank:
-    """Every clip of a :class:`MotionLibrary` concatenated (one clip: its own arrays); frame ``g`` of the
-    bank is frame ``g - start[k]`` of clip ``k``. Read only."""
+    """Every clip of a :class:`MotionLibrary` concatenated (one clip: its own arrays; several: the clips'
+    arrays become views into the bank's); frame ``g`` of the bank is frame ``g - start[k]`` of clip
+    ``k``. Read only."""
 
     def __init__(self, library: MotionLibrary, control_hz: int):
         self._fill(library.clips, library.weights.copy(), control_hz)
@@ -40,13 +41,16 @@ class ReferenceBank:
         self.start = np.concatenate([[0], np.cumsum(lengths)[:-1]])
         self.last = self.start + lengths - 1
 
-        def joined(field: str) -> np.ndarray:
-            arrays = [getattr(c, field) for c in clips]
-            return arrays[0] if len(arrays) == 1 else np.concatenate(arrays)
-
-        self.qpos, self.qvel = joined("qpos"), joined("qvel")
-        self.body_pos, self.body_rot = joined("body_pos"), joined("body_rot")
-        self.body_vel, self.com_vel = joined("body_vel"), joined("com_vel")
+        for field in CLIP_FIELDS:
+            if len(clips) == 1:
+                setattr(self, field, getattr(clips[0], field))
+                continue
+            joined = np.concatenate([getattr(c, field) for c in clips])
+            setattr(self, field, joined)
+            # the clips keep views into the joined array instead of their own copies, field by field: a
+            # training library of a million frames is 4 GB, which would be held twice, at once or in the end
+            for clip, first, last in zip(clips, self.start, self.last):
+                setattr(clip, field, joined[first : last + 1])
 
     def __len__(self) -> int:
         return len(self.names)
