@@ -274,7 +274,7 @@ def test_bank_and_library_hold_one_copy_of_the_frames(library):
     clips = [dataclasses.replace(c, **{f: getattr(c, f).copy() for f in CLIP_FIELDS}) for c in library.clips]
     before = [{f: getattr(c, f).copy() for f in CLIP_FIELDS} for c in clips]
     bank = ReferenceBank(MotionLibrary(clips), 30)
-    for k, (clip, values) in enumerate(zip(clips, before)):
+    for k, (clip, values) in enumerate(zip(clips, before, strict=True)):
         for field in CLIP_FIELDS:
             assert np.shares_memory(getattr(clip, field), getattr(bank, field)), (k, field)
             assert np.array_equal(getattr(clip, field), values[field]), (k, field)

@@ -49,7 +49,7 @@ class ReferenceBank:
             setattr(self, field, joined)
             # the clips keep views into the joined array instead of their own copies, field by field: a
             # training library of a million frames is 4 GB, which would be held twice, at once or in the end
-            for clip, first, last in zip(clips, self.start, self.last):
+            for clip, first, last in zip(clips, self.start, self.last, strict=True):
                 setattr(clip, field, joined[first : last + 1])
 
     def __len__(self) -> int:
