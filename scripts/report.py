@@ -140,6 +140,7 @@ def paired_spreads(spreads: dict[str, np.ndarray]) -> dict:
     """Each model's diversity at 100 % with its standard error over the content windows, and ours minus
     each baseline paired per content (the models saw the same content and style windows): the protocol's
     own noise, so that a difference can be read against it."""
+
     def se(x: np.ndarray) -> float:
         return float(x.std(ddof=1) / np.sqrt(len(x)))
 
