@@ -47,8 +47,9 @@ class ReferenceBank:
                 continue
             joined = np.concatenate([getattr(c, field) for c in clips])
             setattr(self, field, joined)
-            # the clips keep views into the joined array instead of their own copies, field by field: a
-            # training library of a million frames is 4 GB, which would be held twice, at once or in the end
+            # the clips keep views into the joined array instead of their own copies, so that a library
+            # and its bank hold a million-frame training library's 4 GB once, not twice (the copies freed
+            # here may stay resident in the allocator's heap: the peak is still twice)
             for clip, first, last in zip(clips, self.start, self.last, strict=True):
                 setattr(clip, field, joined[first : last + 1])
 
