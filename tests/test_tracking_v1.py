@@ -270,16 +270,22 @@ def test_a_velocity_lead_moves_the_pd_targets_ahead_and_cuts_the_servos_lag(libr
         ActionConfig(velocity_lead=1.0)
 
 
-def test_bank_and_library_hold_one_copy_of_the_frames(library):
-    clips = [dataclasses.replace(c, **{f: getattr(c, f).copy() for f in CLIP_FIELDS}) for c in library.clips]
-    before = [{f: getattr(c, f).copy() for f in CLIP_FIELDS} for c in clips]
-    bank = ReferenceBank(MotionLibrary(clips), 30)
-    for k, (clip, values) in enumerate(zip(clips, before, strict=True)):
+def test_a_loaded_library_and_its_bank_hold_one_copy_of_the_frames(library, tmp_path):
+    library.save(tmp_path / "lib.npz")
+    loaded = MotionLibrary.load(tmp_path / "lib.npz")
+    bank = ReferenceBank(loaded, 30)
+    for k, (clip, original) in enumerate(zip(loaded.clips, library.clips, strict=True)):
         for field in CLIP_FIELDS:
             assert np.shares_memory(getattr(clip, field), getattr(bank, field)), (k, field)
-            assert np.array_equal(getattr(clip, field), values[field]), (k, field)
-            g = bank.start[k] + len(clip) - 1
-            assert np.array_equal(getattr(bank, field)[g], values[field][-1]), (k, field)
+            saved = getattr(original, field).astype(np.float32).astype(np.float64)  # the file holds float32
+            assert np.array_equal(getattr(clip, field), saved), (k, field)
+            assert np.array_equal(getattr(bank, field)[bank.start[k] : bank.last[k] + 1], saved), (k, field)
+    # clips that do not view one whole array in order (a subset, or built in memory) are copied
+    for other in (loaded.subset(3, seed=1), library):
+        bank = ReferenceBank(other, 30)
+        for k, clip in enumerate(other.clips):
+            assert not np.shares_memory(clip.body_rot, bank.body_rot), k
+            assert np.array_equal(bank.body_rot[bank.start[k] : bank.last[k] + 1], clip.body_rot), k
 
 
 def test_start_sampler_follows_failures_with_a_uniform_floor(library):

@@ -213,10 +213,18 @@ class MotionLibrary:
             if str(f["model_sha256"]) != load_humanoid().xml_sha256:
                 raise ValueError(f"{path}: built for another version of humanoid.xml; rebuild it")
             names = [str(n) for n in f["names"]]
+            # each field of all clips in one array, the clips views into it, so that a ReferenceBank of
+            # the library takes it as it is instead of concatenating a second copy (4 GB for a million frames)
+            bounds = np.concatenate([[0], np.cumsum([len(f[f"{k}/qpos"]) for k in range(len(names))])])
+            joined = {}
+            for field in CLIP_FIELDS:
+                joined[field] = np.empty((bounds[-1], *f[f"0/{field}"].shape[1:]))
+                for k in range(len(names)):
+                    joined[field][bounds[k] : bounds[k + 1]] = f[f"{k}/{field}"]
             clips = [
                 Clip(
                     name=n,
-                    **{field: f[f"{k}/{field}"].astype(np.float64) for field in CLIP_FIELDS},
+                    **{field: joined[field][bounds[k] : bounds[k + 1]] for field in CLIP_FIELDS},
                     fps=float(f[f"{k}/fps"]),
                 )
                 for k, n in enumerate(names)

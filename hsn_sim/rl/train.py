@@ -531,7 +531,7 @@ def train_tracker(
     eval_library = MotionLibrary.load(config.eval_motions) if config.eval_motions else library
     generator = controller_generator(config) if config.controller_envs else None
     envs = make_vec_env(library, config, config.seed, config.n_envs, config.controller_envs, generator)
-    del library  # the batched env keeps its own flat copy
+    del library  # its frames live on as the batched env's bank
     widen = bool(config.init_from) and not resume and check_compatible(config.init_from, config)
     steps_done = 0
     if widen:

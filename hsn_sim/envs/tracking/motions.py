@@ -13,10 +13,24 @@ from hsn_sim.envs.tracking.state import RefFrame
 MIN_FRAMES_LEFT = 2  # an episode starts at least this many frames before its clip's end
 
 
+def _rows_of_one_array(arrays: list[np.ndarray], start: np.ndarray) -> np.ndarray | None:
+    """The array whose rows ``start[k]`` on ``arrays[k]`` views, all of it and in order, or None: a loaded
+    library's clips view one array per field (:meth:`MotionLibrary.load`), which a bank takes uncopied."""
+    base = arrays[0].base
+    if base is None or not base.flags.c_contiguous or len(base) != start[-1] + len(arrays[-1]):
+        return None
+    at = base.__array_interface__["data"][0]
+    in_place = (
+        a.base is base and a.__array_interface__["data"][0] == at + first * base.strides[0]
+        for a, first in zip(arrays, start, strict=True)
+    )
+    return base if all(in_place) else None
+
+
 class ReferenceBank:
-    """Every clip of a :class:`MotionLibrary` concatenated (one clip: its own arrays; several: the clips'
-    arrays become views into the bank's); frame ``g`` of the bank is frame ``g - start[k]`` of clip
-    ``k``. Read only."""
+    """Every clip of a :class:`MotionLibrary` concatenated (one clip: its own arrays; a loaded library:
+    the array its clips view, no copy); frame ``g`` of the bank is frame ``g - start[k]`` of clip ``k``.
+    Read only."""
 
     def __init__(self, library: MotionLibrary, control_hz: int):
         self._fill(library.clips, library.weights.copy(), control_hz)
@@ -41,17 +55,15 @@ class ReferenceBank:
         self.start = np.concatenate([[0], np.cumsum(lengths)[:-1]])
         self.last = self.start + lengths - 1
 
+        def joined(field: str) -> np.ndarray:
+            arrays = [getattr(c, field) for c in clips]
+            if len(arrays) == 1:
+                return arrays[0]
+            whole = _rows_of_one_array(arrays, self.start)
+            return whole if whole is not None else np.concatenate(arrays)
+
         for field in CLIP_FIELDS:
-            if len(clips) == 1:
-                setattr(self, field, getattr(clips[0], field))
-                continue
-            joined = np.concatenate([getattr(c, field) for c in clips])
-            setattr(self, field, joined)
-            # the clips keep views into the joined array instead of their own copies, so that a library
-            # and its bank hold a million-frame training library's 4 GB once, not twice (the copies freed
-            # here may stay resident in the allocator's heap: the peak is still twice)
-            for clip, first, last in zip(clips, self.start, self.last, strict=True):
-                setattr(clip, field, joined[first : last + 1])
+            setattr(self, field, joined(field))
 
     def __len__(self) -> int:
         return len(self.names)
