@@ -1,4 +1,4 @@
-motions: train_packaged.npz
+motions: runs2.npz
 eval_motions: validation.npz
 env_id: hsn_sim/Track-v1
 task:
@@ -48,6 +48,7 @@ task:
     uniform_share: 0.3
     preceding_weight: 0.5
     memory_episodes: 20000
+    weight_failures: true
   perturbation:
     push_interval:
     - 1.0
