@@ -29,7 +29,9 @@ def report(successes: list[bool], errors: list[float], clips: list[str] | None =
         "mean_local_joint_error_mm": 10.0,
         "mean_root_drift_m": 0.1,
         "per_content": {"walk": row},
-        "per_clip": [{"clip": c, "success": s, "mean_joint_error_mm": e} for c, s, e in zip(clips, successes, errors, strict=True)],
+        "per_clip": [
+            {"clip": c, "success": s, "mean_joint_error_mm": e} for c, s, e in zip(clips, successes, errors, strict=True)
+        ],
     }
 
 
