@@ -2,21 +2,18 @@
 
 from __future__ import annotations
 
-import importlib.util
 import sys
-from pathlib import Path
 
 import numpy as np
 
 from hsn_sim.controller.planner import standing_pose
 from hsn_sim.envs.library import MotionLibrary
 from hsn_sim.sim.model import load_humanoid
+from tests.scripts import load_script
 
 
 def test_packaged_controller_references_stop_into_the_keyframe(tmp_path, monkeypatch):
-    spec = importlib.util.spec_from_file_location("generated", Path(__file__).parents[1] / "scripts/generated_library.py")
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
+    script = load_script("generated_library")
     walks = MotionLibrary.packaged()
     walks = MotionLibrary([c for c in walks.clips if "walk" in c.name], np.ones(5))
     walks.save(tmp_path / "walks.npz")

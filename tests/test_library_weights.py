@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from hsn_sim.envs.library import MotionLibrary
+from tests.scripts import load_script
 
 
 @pytest.fixture(scope="module")
@@ -28,12 +29,7 @@ def test_factors_multiply_the_weights_of_the_clips_they_name(library):
 
 
 def test_the_script_writes_the_reweighted_library(library, tmp_path, capsys):
-    import importlib.util
-    from pathlib import Path
-
-    spec = importlib.util.spec_from_file_location("reweight", Path(__file__).parents[1] / "scripts/reweight_library.py")
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
+    script = load_script("reweight_library")
     library.save(tmp_path / "lib.npz")
     assert script.main([str(tmp_path / "lib.npz"), "-o", str(tmp_path / "out.npz"), "--scale", "run=3"]) == 0
     assert "5 clips, weight share 0.500 -> 0.750" in capsys.readouterr().out

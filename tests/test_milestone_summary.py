@@ -2,19 +2,11 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-from pathlib import Path
 
 import pytest
 
-
-def load_script():
-    path = Path(__file__).parents[1] / "scripts/milestone_summary.py"
-    spec = importlib.util.spec_from_file_location("milestone_summary", path)
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
-    return script
+from tests.scripts import load_script
 
 
 def totals(success: float, scenarios: int, command: str = "python scripts/eval_controller.py --seeds 0-19", **extra) -> dict:
@@ -35,7 +27,7 @@ def totals(success: float, scenarios: int, command: str = "python scripts/eval_c
 
 
 def test_controller_runs_assembled_and_styles_pooled_by_scenarios(tmp_path):
-    script = load_script()
+    script = load_script("milestone_summary")
     for stem in ("ctrl_style_random_no_rewind", "ctrl_style_random_rewind", "ctrl_no_style_no_rewind"):
         (tmp_path / f"{stem}.json").write_text(json.dumps(totals(0.5, 500)))
     hold = "python scripts/eval_controller.py --seeds 0-19 --no-rewind --hold 10"
@@ -60,7 +52,7 @@ def test_controller_runs_assembled_and_styles_pooled_by_scenarios(tmp_path):
 
 
 def test_a_folder_without_per_style_runs_is_refused(tmp_path):
-    script = load_script()
+    script = load_script("milestone_summary")
     for stem, _ in script.CONTROLLER_RUNS.values():
         (tmp_path / f"{stem}.json").write_text(json.dumps(totals(0.5, 20, standing_of_completed=1.0)))
     with pytest.raises(SystemExit, match="no per-style runs"):
@@ -68,7 +60,7 @@ def test_a_folder_without_per_style_runs_is_refused(tmp_path):
 
 
 def test_a_run_without_its_command_is_refused(tmp_path):
-    script = load_script()
+    script = load_script("milestone_summary")
     for stem, _ in script.CONTROLLER_RUNS.values():
         run = totals(0.5, 20, standing_of_completed=1.0)
         if stem == "ctrl_push":
@@ -79,9 +71,6 @@ def test_a_run_without_its_command_is_refused(tmp_path):
 
 
 def test_the_controller_evaluation_names_its_command_without_output_and_policy():
-    path = Path(__file__).parents[1] / "scripts/eval_controller.py"
-    spec = importlib.util.spec_from_file_location("eval_controller", path)
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
+    script = load_script("eval_controller")
     argv = ["--policy", "P", "--seeds", "0-19,100-579", "--json=out.json", "--no-rewind", "--style", "random"]
     assert script.reproducing_command(argv) == "python scripts/eval_controller.py --seeds 0-19,100-579 --no-rewind --style random"

@@ -1,23 +1,15 @@
 """scripts/report.py's Fig. 4a noise: standard errors and paired differences on hand-computed spreads."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-
-def report_module():
-    spec = importlib.util.spec_from_file_location("report", Path(__file__).parents[1] / "scripts/report.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+from tests.scripts import load_script
 
 
 def test_paired_spreads_hand_computed():
     ours = np.array([0.04, 0.05, 0.03, 0.06])
     deepsyn = np.array([0.05, 0.04, 0.04, 0.04])
-    out = report_module().paired_spreads({"ours": ours, "deepsyn": deepsyn})
+    out = load_script("report").paired_spreads({"ours": ours, "deepsyn": deepsyn})
     assert out["contents"] == 4
     assert out["ours"]["mean_m"] == pytest.approx(0.045)
     # std (ddof 1) of 0.04, 0.05, 0.03, 0.06 is sqrt(0.0005 / 3); over sqrt(4)

@@ -2,20 +2,11 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 
 from hsn_sim.envs.tracking.references import standing_pose
 from hsn_sim.sim.recording import Recording
-
-
-def _script():
-    spec = importlib.util.spec_from_file_location("start_lag", Path(__file__).parents[1] / "scripts/start_lag.py")
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
-    return script
+from tests.scripts import load_script
 
 
 def _recording(reference_x: np.ndarray, sim_x: np.ndarray, yaw: float, success: bool) -> Recording:
@@ -40,7 +31,7 @@ def _recording(reference_x: np.ndarray, sim_x: np.ndarray, yaw: float, success: 
 
 
 def test_the_lag_is_read_along_the_references_heading(tmp_path, capsys):
-    script = _script()
+    script = load_script("start_lag")
     frames = np.arange(60)
     reference = frames / 30.0  # 1 m/s from frame 0
     standing_still = np.zeros(60)

@@ -2,23 +2,16 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
 
 from hsn_sim.envs.library import MotionLibrary
-
-
-def load_script():
-    spec = importlib.util.spec_from_file_location("tracker_library", Path(__file__).parents[1] / "scripts/tracker_library.py")
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
-    return script
+from tests.scripts import load_script
 
 
 def test_steps_chain_and_a_built_step_is_kept(tmp_path, monkeypatch, capsys):
-    script = load_script()
+    script = load_script("tracker_library")
     clips = MotionLibrary.packaged().clips[:3]
     MotionLibrary(clips, np.array([1.0, 2.0, 3.0])).save(tmp_path / "base.npz")  # as if an earlier build made it
     pattern = clips[0].name
@@ -31,7 +24,7 @@ def test_steps_chain_and_a_built_step_is_kept(tmp_path, monkeypatch, capsys):
 
 
 def test_a_generation_merges_into_the_previous_file():
-    script = load_script()
+    script = load_script("tracker_library")
     line = script.command(script.GENERATE + ["--seed", "3"], Path("a.npz"), Path("b.npz"), "CACHE")
     assert line[2:] == ["--seed", "3", "--merge", "a.npz", "-o", "b.npz", "--cache", "CACHE"]
     line = script.command(script.REWEIGHT + ["--scale", "x=2"], Path("a.npz"), Path("b.npz"), "CACHE")

@@ -2,18 +2,9 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 
-
-def load_script():
-    path = Path(__file__).parents[1] / "scripts/tracker_tables.py"
-    spec = importlib.util.spec_from_file_location("tracker_tables", path)
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
-    return script
+from tests.scripts import load_script
 
 
 def report(successes: list[bool], errors: list[float], clips: list[str] | None = None) -> dict:
@@ -36,7 +27,7 @@ def report(successes: list[bool], errors: list[float], clips: list[str] | None =
 
 
 def test_two_evaluations_compared_clip_by_clip():
-    script = load_script()
+    script = load_script("tracker_tables")
     new = report([True, True, False, True], [10.0, 20.0, 30.0, 40.0])
     old = report([True, False, False, False], [12.0, 25.0, 30.0, 38.0])
     p = script.paired(new, old)
@@ -51,6 +42,6 @@ def test_two_evaluations_compared_clip_by_clip():
 
 
 def test_evaluations_of_different_clips_are_refused():
-    script = load_script()
+    script = load_script("tracker_tables")
     with pytest.raises(SystemExit, match="differ in their clips"):
         script.paired(report([True], [1.0], ["a"]), report([True], [1.0], ["b"]))
