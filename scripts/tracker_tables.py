@@ -5,7 +5,7 @@ policy or checkpoint) stands beside it in every row, and the two are compared cl
 tracked by one and not the other with a two-sided sign test, and the mean difference of the joint error
 with its standard error.
 
-Usage: python scripts/tracker_tables.py eval.json [--against other.json] [--title TEXT] [-o tables.md]
+Usage: python scripts/tracker_tables.py eval.json [--against other.json [--labels NEW,OLD]] [--title TEXT] [-o tables.md]
 """
 
 from __future__ import annotations
@@ -114,7 +114,10 @@ def main() -> None:
     parser.add_argument("-o", "--output")
     args = parser.parse_args()
     other = json.loads(Path(args.against).read_text()) if args.against else None
-    text = tables(json.loads(Path(args.report).read_text()), args.title, other, tuple(args.labels.split(",", 1)))
+    labels = tuple(args.labels.split(","))
+    if len(labels) != 2:
+        parser.error(f"--labels needs two names, THIS,OTHER: got {args.labels!r}")
+    text = tables(json.loads(Path(args.report).read_text()), args.title, other, labels)
     if args.output:
         Path(args.output).write_text(text + "\n")
     print(text)
