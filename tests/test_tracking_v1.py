@@ -610,6 +610,28 @@ def test_restoring_a_saved_state_replays_exactly_and_forgets_later_warnings(libr
     assert batch.physics_error[0] is None
 
 
+def test_the_simulated_state_is_kept_read_only_until_an_environment_changes(library):
+    from hsn_sim.envs.tracking.batch import TrackingBatch
+
+    batch = TrackingBatch(ReferenceBank(library, 30), FIXED.evaluation(), 2)
+    batch.reset_env(0, 0, 0)
+    batch.reset_env(1, 1, 5)
+    batch.step(np.zeros((2, 35)))
+    kept = batch.sim_state()
+    assert batch.sim_state() is kept  # the observation reads what the reward read
+    with pytest.raises(ValueError, match="read-only"):
+        kept.joint_pos[0, 0] = 1.0
+    row = batch.sim_state(np.array([1]))
+    for name, value in vars(kept).items():
+        assert np.array_equal(value[1:], getattr(row, name)), name
+    before = batch.qpos[0].copy()
+    batch.reset_env(0, 1, 20)
+    fresh = batch.sim_state()
+    assert fresh is not kept
+    assert not np.array_equal(fresh.joint_pos[0], before[7:]) and np.array_equal(fresh.joint_pos[0], batch.qpos[0, 7:])
+    assert np.array_equal(fresh.body_pos[1], kept.body_pos[1])
+
+
 def test_the_controller_steps_a_track_v1_policy_in_its_own_task(library, tmp_path):
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize

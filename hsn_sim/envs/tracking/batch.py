@@ -87,6 +87,7 @@ class TrackingBatch:
         self.warnings = np.zeros(n, int)
         self.warning_numbers = np.zeros((n, self.datas[0].warning.number.shape[0]), int)
         self.physics_error: list[str | None] = [None] * n
+        self._sim: SimState | None = None  # sim_state()'s, until the next gather
 
     def set_bank(self, bank: ReferenceBank, frames_dropped: int = 0) -> None:
         """Track ``bank`` from now on, each environment on the same clip index, its frame moved back by
@@ -199,6 +200,7 @@ class TrackingBatch:
 
     def _gather(self, i: int) -> None:
         d = self.datas[i]
+        self._sim = None
         self.qpos[i] = d.qpos
         self.qvel[i] = d.qvel
         self.xpos[i] = d.xpos[: self.xpos.shape[1]]
@@ -232,8 +234,17 @@ class TrackingBatch:
                 self.physics_error[i] = "non-finite state"
 
     def sim_state(self, rows: np.ndarray | None = None) -> SimState:
-        """The simulated state of all environments, or of ``rows``."""
-        r = slice(None) if rows is None else np.asarray(rows)
+        """The simulated state of all environments, or of ``rows``. All environments' is kept until the
+        next gather (a step reads it twice, for its reward and its observation); its arrays are read-only."""
+        if rows is not None:
+            return self._compute_sim_state(np.asarray(rows))
+        if self._sim is None:
+            self._sim = self._compute_sim_state(slice(None))
+            for value in vars(self._sim).values():
+                value.flags.writeable = False
+        return self._sim
+
+    def _compute_sim_state(self, r) -> SimState:
         b = slice(1, len(self.body_ids) + 1)
         qpos, qvel, cvel, foot_pos = self.qpos[r], self.qvel[r], self.cvel[r], self.foot_pos[r]
         n = len(qpos)
