@@ -1,19 +1,19 @@
 #!/usr/bin/env bash
 # Every figure of a tracker milestone's card, into one folder, with the JSON names of docs/:
 #
-#   scripts/eval_milestone.sh POLICY OUT [PAUSE_PID]
+#   scripts/eval_milestone.sh POLICY OUT [PAUSE_PID ...]
 #
 # The tracker on D_R (Bandai-Namco; CMU's DeepMimic-format clips and DeepMimic's apart), on 102-104 controller-kind and generated
 # references made from D_R windows, standing (perturbed, with pushes, the keyframe); the controller
 # without and with rewinding over seeds 0-19,100-579 in random styles, per style (seeds
 # 20000-20039), --hold 10, --push, without a style. The first controller run is the real-time figure:
-# it runs alone (PAUSE_PID, e.g. a training run, is stopped with SIGSTOP for it and continued after);
+# it runs alone (each PAUSE_PID, e.g. a training run, is stopped with SIGSTOP for it and continued after);
 # the rest run two at a time (here the tracker half took 15 minutes, the solo run 6; the controller half
 # is about 1,700 more scenarios). Needs the imported data.
 set -euo pipefail
 POLICY=$1
 OUT=$2
-PAUSE_PID=${3:-}
+PAUSE_PIDS=("${@:3}")
 mkdir -p "$OUT/libraries" "$OUT/videos"
 HERE=$(cd "$(dirname "$0")" && pwd)
 EVAL=(hsn-sim eval tracker "$POLICY" --log-folder "$OUT")
@@ -26,11 +26,12 @@ EVAL=(hsn-sim eval tracker "$POLICY" --log-folder "$OUT")
     --per-style 8 --set held_out --seconds 10 --real "$OUT/libraries/validation.npz" --seed 1
 
 # the real-time figure, alone
-[ -n "$PAUSE_PID" ] && kill -STOP "$PAUSE_PID"
-trap '[ -n "$PAUSE_PID" ] && kill -CONT "$PAUSE_PID" 2>/dev/null || true' EXIT
+resume() { [ ${#PAUSE_PIDS[@]} -eq 0 ] || kill -CONT "${PAUSE_PIDS[@]}" 2>/dev/null || true; }
+[ ${#PAUSE_PIDS[@]} -eq 0 ] || kill -STOP "${PAUSE_PIDS[@]}"
+trap resume EXIT
 CTRL=(python "$HERE/eval_controller.py" --policy "$POLICY")
 "${CTRL[@]}" --seeds 0-19,100-579 --no-rewind --style random --json "$OUT/ctrl_style_random_no_rewind.json" > "$OUT/ctrl_style_random_no_rewind.log" 2>&1
-[ -n "$PAUSE_PID" ] && kill -CONT "$PAUSE_PID"
+resume
 
 # two at a time
 pair() { "$1" & local a=$!; "$2" & local b=$!; wait $a; wait $b; }
