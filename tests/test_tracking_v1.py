@@ -624,12 +624,15 @@ def test_the_simulated_state_is_kept_read_only_until_an_environment_changes(libr
     row = batch.sim_state(np.array([1]))
     for name, value in vars(kept).items():
         assert np.array_equal(value[1:], getattr(row, name)), name
-    before = batch.qpos[0].copy()
+    before = {name: value.copy() for name, value in vars(kept).items()}
     batch.reset_env(0, 1, 20)
     fresh = batch.sim_state()
     assert fresh is not kept
-    assert not np.array_equal(fresh.joint_pos[0], before[7:]) and np.array_equal(fresh.joint_pos[0], batch.qpos[0, 7:])
-    assert np.array_equal(fresh.body_pos[1], kept.body_pos[1])
+    assert np.array_equal(fresh.joint_pos[0], batch.qpos[0, 7:])
+    assert not np.array_equal(fresh.joint_pos[0], before["joint_pos"][0])
+    assert not np.array_equal(fresh.body_vel[0], before["body_vel"][0])  # derived terms recomputed too
+    for name, value in before.items():
+        assert np.array_equal(getattr(fresh, name)[1], value[1]), name  # the other environment's unchanged
 
 
 def test_the_controller_steps_a_track_v1_policy_in_its_own_task(library, tmp_path):
