@@ -75,7 +75,7 @@ n_envs: 64
 threads: 1
 seed: 0
 log_folder: runs
-learning_rate: 1.22e-05
+learning_rate: 6.1e-06
 target_kl: 0.1
 n_steps: 64
 batch_size: 2048
