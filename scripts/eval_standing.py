@@ -7,7 +7,8 @@ episodes, or as such clips), or with --clip K that clip's first frame for every 
 training (hinges +-0.05 rad, velocities +-0.1 rad/s and m/s, floor friction x [0.5, 1.25], masses
 x [0.9, 1.1], the policy's own TrackingConfig.perturbation) without pushes, unless --pushes; the
 time limit lifted to 20 s. Held: no fall and the mean body error never above 0.5 m; the episodes
-not held are counted by what ended them (a fall, the error, the physics diverging).
+not held are counted by what ended them (a fall, the error, the physics diverging) and listed with
+the clip whose frame they held and the second they ended.
 
 Usage: python scripts/eval_standing.py POLICY [--library LIB.npz [--clip K]] [--episodes 100] [--seconds 20]
        [--pushes] [--json out.json]
@@ -74,15 +75,13 @@ def main() -> None:
     alive = np.ones(args.episodes, bool)
     held_for = np.zeros(args.episodes)
     errors = []
-    ends = {"fell": 0, "drifted": 0, "physics_error": 0}  # why the episodes not held ended
+    not_held = []  # the episodes not held: which frame, when and why they ended
     obs = batch.observe()
     for t in range(steps):
         out = batch.step(policy.act_batch(obs))
-        ending = alive & out["terminated"]
-        broken = np.array([e is not None for e in out["physics_error"]])
-        ends["physics_error"] += int((ending & broken).sum())
-        ends["fell"] += int((ending & out["fell"]).sum())
-        ends["drifted"] += int((ending & out["drifted"] & ~out["fell"]).sum())
+        for i in np.flatnonzero(alive & out["terminated"]):
+            why = "physics_error" if out["physics_error"][i] is not None else "fell" if out["fell"][i] else "drifted"
+            not_held.append({"episode": int(i), "frame_of": clips[i % len(clips)].name, "seconds": (t + 1) / 30, "ended_by": why})
         alive &= ~out["terminated"]
         held_for[alive] = (t + 1) / 30
         errors.append(out["body_error"][alive])
@@ -96,7 +95,8 @@ def main() -> None:
         "perturbation": dataclasses.asdict(perturbation),
         "held_share": float(alive.mean()),
         "mean_seconds_held": float(held_for.mean()),
-        "not_held_because": ends,
+        "not_held_because": {why: sum(e["ended_by"] == why for e in not_held) for why in ("fell", "drifted", "physics_error")},
+        "not_held": not_held,
         "mean_body_error_mm": float(np.concatenate(errors).mean() * 1000),
         "final_pelvis_height_m": float(np.mean(batch.qpos[alive, 2])) if alive.any() else None,
     }
