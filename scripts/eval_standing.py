@@ -32,6 +32,16 @@ from hsn_sim.rl.libraries import standing_frames
 from hsn_sim.rl.policy import TrackerPolicy
 
 
+def episodes_ended(out: dict, alive: np.ndarray, frames_of: list[str], seconds: float) -> list[dict]:
+    """The episodes still alive that a batch step ended (``out``: TrackingBatch.step's), each with the clip
+    whose frame it held and what ended it: the physics diverging, else a fall, else the body error."""
+    ended = []
+    for i in np.flatnonzero(alive & out["terminated"]):
+        why = "physics_error" if out["physics_error"][i] is not None else "fell" if out["fell"][i] else "drifted"
+        ended.append({"episode": int(i), "frame_of": frames_of[i], "seconds": seconds, "ended_by": why})
+    return ended
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("policy")
@@ -79,9 +89,7 @@ def main() -> None:
     obs = batch.observe()
     for t in range(steps):
         out = batch.step(policy.act_batch(obs))
-        for i in np.flatnonzero(alive & out["terminated"]):
-            why = "physics_error" if out["physics_error"][i] is not None else "fell" if out["fell"][i] else "drifted"
-            not_held.append({"episode": int(i), "frame_of": clips[i % len(clips)].name, "seconds": (t + 1) / 30, "ended_by": why})
+        not_held += episodes_ended(out, alive, [clips[i % len(clips)].name for i in range(args.episodes)], (t + 1) / 30)
         alive &= ~out["terminated"]
         held_for[alive] = (t + 1) / 30
         errors.append(out["body_error"][alive])

@@ -19,6 +19,7 @@ from hsn_sim.envs.tracking.config import NO_PERTURBATIONS, ActionConfig, RewardC
 from hsn_sim.envs.tracking.motions import ReferenceBank, StartSampler
 from hsn_sim.envs.tracking.references import held, packaged_library, standing_pose
 from hsn_sim.envs.tracking.state import RefFrame, SimState
+from tests.scripts import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -662,3 +663,19 @@ def test_the_controller_steps_a_track_v1_policy_in_its_own_task(library, tmp_pat
         c.step()
     # what the environment tracks is the buffer's clip, frame for frame
     assert c.env.batch.bank.qpos is c.buffer.clip.qpos and c.env.frame == c.frame == 5
+
+
+def test_the_standing_evaluation_names_each_episode_not_held_and_why():
+    episodes_ended = load_script("eval_standing").episodes_ended
+    out = {
+        "terminated": np.array([True, False, True, True]),
+        "fell": np.array([True, False, False, False]),
+        "drifted": np.array([True, False, False, True]),
+        "physics_error": [None, None, None, "qacc is not finite"],
+    }
+    alive = np.array([True, True, False, True])  # episode 2 ended before this step
+    ended = episodes_ended(out, alive, ["a.bvh", "b.bvh", "c.bvh", "d.bvh"], 2.5)
+    assert ended == [
+        {"episode": 0, "frame_of": "a.bvh", "seconds": 2.5, "ended_by": "fell"},
+        {"episode": 3, "frame_of": "d.bvh", "seconds": 2.5, "ended_by": "physics_error"},
+    ]
