@@ -23,6 +23,10 @@ Definitions (T frames at ``fps``; h = height of a sole point above the ground z 
   neighbours in the tree (more than two steps apart: not parent, grandparent or sibling) interpenetrate
   by more than ``INTERSECTION_DEPTH``, by MuJoCo's collision detection on the humanoid's geoms;
   ``self_intersection_depth`` (m): mean deepest interpenetration over those frames.
+
+One dynamic metric, of simulated motion only (:func:`actuator_saturation`): how often the humanoid's
+actuators sit at their torque limits (``forcerange``), where the motion asks for more than the body
+can give.
 """
 
 from __future__ import annotations
@@ -113,6 +117,23 @@ def joint_limits(qpos: np.ndarray) -> dict:
     excess = np.maximum(lo - q, 0) + np.maximum(q - hi, 0)
     at = (q <= lo + 1e-3) | (q >= hi - 1e-3)
     return {"joint_limit_violation": float(excess.max()), "at_limit_fraction": float(at.mean())}
+
+
+SATURATION = 0.98  # an actuator at >= 98 % of its torque limit counts as at the limit
+
+
+def actuator_saturation(forces: np.ndarray, limits: np.ndarray, names: list[str]) -> dict:
+    """Torque saturation of forces (T, nu) against limits (nu,) (N m, positive): ``at_limit_fraction``, the
+    share of (step, actuator) values at >= ``SATURATION`` of the limit; ``steps_with_one_at_limit``, the
+    share of steps with at least one actuator there; ``per_actuator``, each actuator's share of steps."""
+    at = np.abs(forces) >= SATURATION * np.asarray(limits)
+    if not len(at):
+        return {"at_limit_fraction": 0.0, "steps_with_one_at_limit": 0.0, "per_actuator": dict.fromkeys(names, 0.0)}
+    return {
+        "at_limit_fraction": float(at.mean()),
+        "steps_with_one_at_limit": float(at.any(axis=1).mean()),
+        "per_actuator": {n: float(s) for n, s in zip(names, at.mean(axis=0), strict=True)},
+    }
 
 
 class SelfIntersection:

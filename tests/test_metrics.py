@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hsn_sim.metrics import feasibility, foot_skating, ground_metrics, jerk
+from hsn_sim.metrics import actuator_saturation, feasibility, foot_skating, ground_metrics, jerk
 from hsn_sim.motion import Motion
 from hsn_sim.sim.reference import ReferenceTrajectory
 from hsn_sim.skeleton import canonical
@@ -80,3 +80,13 @@ def test_crossed_arms_intersect():
     q[h.model.joint("right_hip_abd").qposadr[0]] = -0.5
     depths = SelfIntersection().depths(np.stack([h.model.qpos0, q]))
     assert depths[0] == 0 and depths[1] > 0.05
+
+
+def test_actuator_saturation_counts_forces_at_98_percent_of_their_limits():
+    limits = np.array([250.0, 100.0])  # at the limit from 245 and 98 N m, either sign
+    forces = np.array([[250.0, 0.0], [-245.0, 100.0], [10.0, 97.0]])
+    out = actuator_saturation(forces, limits, ["ankle", "elbow"])
+    assert out["at_limit_fraction"] == pytest.approx(3 / 6)
+    assert out["steps_with_one_at_limit"] == pytest.approx(2 / 3)
+    assert out["per_actuator"] == pytest.approx({"ankle": 2 / 3, "elbow": 1 / 3})
+    assert actuator_saturation(np.zeros((0, 2)), limits, ["ankle", "elbow"])["per_actuator"] == {"ankle": 0.0, "elbow": 0.0}

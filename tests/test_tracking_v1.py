@@ -679,3 +679,19 @@ def test_the_standing_evaluation_names_each_episode_not_held_and_why():
         {"episode": 0, "frame_of": "a.bvh", "seconds": 2.5, "ended_by": "fell"},
         {"episode": 3, "frame_of": "d.bvh", "seconds": 2.5, "ended_by": "physics_error"},
     ]
+
+
+def test_the_tracker_evaluation_reports_the_actuators_torque_saturation():
+    from hsn_sim.paths import policies_dir
+    from hsn_sim.rl.evaluate import evaluate_tracker
+    from hsn_sim.rl.policy import TrackerPolicy
+    from hsn_sim.sim.model import load_humanoid
+
+    policy = TrackerPolicy.load(policies_dir() / "tracker")
+    library = MotionLibrary(MotionLibrary.packaged().clips[:1])
+    report = evaluate_tracker(policy, library, max_seconds=1.0, progress=False)
+    model = load_humanoid().model
+    saturation = report["actuator_saturation_of_simulation"]
+    assert list(saturation["per_actuator"]) == [model.actuator(a).name for a in range(model.nu)]
+    assert 0.0 <= saturation["at_limit_fraction"] <= saturation["steps_with_one_at_limit"] <= 1.0
+    assert saturation["at_limit_fraction"] == pytest.approx(np.mean(list(saturation["per_actuator"].values())))

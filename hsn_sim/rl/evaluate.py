@@ -16,7 +16,7 @@ import numpy as np
 
 from hsn_sim.envs.library import MotionLibrary
 from hsn_sim.envs.track import CONTROL_HZ, TrackingEnv
-from hsn_sim.metrics import feasibility
+from hsn_sim.metrics import actuator_saturation, feasibility
 from hsn_sim.rl.policy import TrackerPolicy
 from hsn_sim.rl.rollouts import SUCCESS_ERROR, Episode, summary, track_clips
 from hsn_sim.sim.reference import ReferenceTrajectory
@@ -112,7 +112,8 @@ def evaluate_tracker(
 ) -> dict:
     """The report of ``hsn-sim eval tracker``. ``labels``: clip name -> (content, style), for the
     tables per content and per style. The feasibility metrics of the simulated motion stand beside
-    those of the reference frames it tracked, on the same body points (the foot boxes' corners).
+    those of the reference frames it tracked, on the same body points (the foot boxes' corners), and
+    with a Track-v1 policy the actuators' torque saturation over every tracked step.
     ``save_folder``: a recording of each episode there (:func:`save_episodes`)."""
     max_steps = int(max_seconds * CONTROL_HZ) if max_seconds else max(len(c) for c in library.clips)
     episodes = track_episodes(policy, library, max_steps, progress)
@@ -126,6 +127,15 @@ def evaluate_tracker(
     }
     if sim_feasibility and ref_feasibility.get("skate_speed"):
         report["skate_speed_ratio"] = sim_feasibility["skate_speed"] / ref_feasibility["skate_speed"]
+    forces = [e.actuator_force for e in episodes if e.actuator_force is not None]  # Track-v1 episodes
+    if forces:
+        from hsn_sim.sim.model import load_humanoid
+
+        model = load_humanoid().model
+        names = [model.actuator(a).name for a in range(model.nu)]
+        report["actuator_saturation_of_simulation"] = actuator_saturation(
+            np.concatenate(forces), model.actuator_forcerange[:, 1], names
+        )
     if labels:
         for key, column in (("per_content", 0), ("per_style", 1)):
             groups: dict[str, list[Episode]] = {}

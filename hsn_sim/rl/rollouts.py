@@ -36,6 +36,7 @@ class Episode:
     qpos: np.ndarray | None = None  # (steps + 1, nq) simulated, when recorded
     reference: np.ndarray | None = None  # (steps + 1, 21, 3) reference body positions, when recorded
     reference_qpos: np.ndarray | None = None  # (steps + 1, nq) the reference frames tracked, when recorded
+    actuator_force: np.ndarray | None = None  # (steps, nu) N m at the last physics step of each control step, when recorded
 
 
 def track_clips(
@@ -68,6 +69,7 @@ def track_clips(
         sim_pos = [[core.xpos[i, 1:].copy()] for i in range(len(group))]
         ref_pos = [[bank.body_pos[bank.start[k]]] for k in group]
         qpos = [[core.qpos[i].copy()] for i in range(len(group))]
+        forces = [[] for _ in group]
         max_err = np.zeros(len(group))
         outcome: list[tuple[bool, str | None]] = [(False, None)] * len(group)
         obs = core.observe()
@@ -81,6 +83,7 @@ def track_clips(
                     max_err[i] = max(max_err[i], out["body_error"][i])
                     if record:
                         qpos[i].append(core.qpos[i].copy())
+                        forces[i].append(core.datas[i].actuator_force.copy())
                 if out["terminated"][i] or core.steps[i] >= target[i]:
                     active[i] = False
                     outcome[i] = (bool(out["fell"][i] or error is not None), error)
@@ -110,6 +113,7 @@ def track_clips(
                 qpos=np.array(qpos[i]) if record else None,
                 reference=ref if record else None,
                 reference_qpos=bank.qpos[bank.start[k] : bank.start[k] + steps + 1] if record else None,
+                actuator_force=np.array(forces[i], dtype=float).reshape(steps, core.models[0].nu) if record else None,
             )
     bar.close()
     return [results[k] for k in clips]
