@@ -86,10 +86,11 @@ def main() -> None:
     held_for = np.zeros(args.episodes)
     errors = []
     not_held = []  # the episodes not held: which frame, when and why they ended
+    frames_of = [clips[i % len(clips)].name for i in range(args.episodes)]  # as reset above
     obs = batch.observe()
     for t in range(steps):
         out = batch.step(policy.act_batch(obs))
-        not_held += episodes_ended(out, alive, [clips[i % len(clips)].name for i in range(args.episodes)], (t + 1) / 30)
+        not_held += episodes_ended(out, alive, frames_of, (t + 1) / 30)
         alive &= ~out["terminated"]
         held_for[alive] = (t + 1) / 30
         errors.append(out["body_error"][alive])
