@@ -262,7 +262,15 @@ def test_a_track_v1_policy_starts_a_run_that_observes_far_frames(tiny_run, tmp_p
         check_compatible(str(start), observing(future_frames=3))
     with pytest.raises(ValueError, match="far_frames=\\[6\\] and phase_obs=False are hsn_sim/Track-v0's"):
         TrackerConfig(**{**config.__dict__, "far_frames": [6]})
+    # its start sampler takes over the policy's failure statistics, as a resume does
+    with np.load(start / "sampling.npz") as f:
+        sampling = dict(f)
+    sampling["attempts"][0] += 1000.0
+    sampling["failures"][0] += 700.0
+    np.savez(start / "sampling.npz", **sampling)
     wide_run = train_tracker(wide, progress_bar=False)
+    with np.load(wide_run / "checkpoints" / "rl_model_sampling_128_steps.npz") as f:
+        assert f["failures"][0] > 690.0  # the 700 failures, decayed over the run's few episodes
     widened_policy = TrackerPolicy.load(export_run(wide_run, tmp_path / "wide", latest_checkpoint(wide_run)[:2]))
     assert widened_policy.far_frames == (6,)
     assert widened_policy.model.observation_space.shape[0] > TrackerPolicy.load(start).model.observation_space.shape[0]

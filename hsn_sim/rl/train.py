@@ -557,8 +557,13 @@ def train_tracker(
     else:
         envs = VecNormalize(envs, norm_obs=True, norm_reward=False, gamma=config.gamma)
         model = new_model(envs, config, run)
-    if v1 and resume:
-        sampling = run / "checkpoints" / f"rl_model_sampling_{steps_done}_steps.npz"
+    if v1 and (resume or config.init_from):
+        # a new run from a policy takes over its failure statistics too: afresh, the starts would go uniformly
+        # to clips the policy already tracks until some 20,000 episodes had been seen
+        if resume:
+            sampling = run / "checkpoints" / f"rl_model_sampling_{steps_done}_steps.npz"
+        else:
+            sampling = Path(config.init_from) / "sampling.npz"
         if sampling.is_file():
             with np.load(sampling) as f:
                 sampler = start_sampler(envs)
