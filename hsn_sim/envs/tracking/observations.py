@@ -53,20 +53,19 @@ def observe(config: ObservationConfig, sim: SimState, refs: list, phase: np.ndar
     n = len(sim.body_pos)
     c, s = heading(sim.body_rot)
     root = sim.body_pos[:, :1]
-    parts = [
-        sim.body_pos[:, 0, 2:3],
-        to_heading(c, s, sim.body_pos[:, 1:] - root).reshape(n, -1),
-        rotations_to_heading(c, s, sim.body_rot),
-        to_heading(c, s, sim.body_vel).reshape(n, -1),
-        to_heading(c, s, sim.body_angvel).reshape(n, -1),
-    ]
-    for pos, rot, vel in refs:
-        parts += [
-            to_heading(c, s, pos - root).reshape(n, -1),
-            to_heading(c, s, pos - sim.body_pos).reshape(n, -1),
-            rotations_to_heading(c, s, rot),
-            to_heading(c, s, vel - sim.body_vel).reshape(n, -1),
-        ]
+    # every vector group and every orientation group rotated in one call each (one call per group cost
+    # more than the arithmetic: some 15 calls a step), then laid out in the table's order
+    vectors = [sim.body_pos[:, 1:] - root, sim.body_vel, sim.body_angvel]
+    for pos, _, vel in refs:
+        vectors += [pos - root, pos - sim.body_pos, vel - sim.body_vel]
+    ends = np.cumsum([v.shape[1] for v in vectors])[:-1]
+    v = np.split(to_heading(c, s, np.concatenate(vectors, axis=1)).reshape(n, -1, 3), ends, axis=1)
+    rots = np.concatenate([sim.body_rot, *(rot for _, rot, _ in refs)], axis=1)
+    r = np.split(rotations_to_heading(c, s, rots), len(refs) + 1, axis=1)
+    flat = [x.reshape(n, -1) for x in v]
+    parts = [sim.body_pos[:, 0, 2:3], flat[0], r[0], flat[1], flat[2]]
+    for k in range(len(refs)):
+        parts += [flat[3 + 3 * k], flat[4 + 3 * k], r[1 + k], flat[5 + 3 * k]]
     if config.phase:
         parts.append(phase[:, None])
     return np.concatenate(parts, axis=1).astype(np.float32)
