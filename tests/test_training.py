@@ -113,6 +113,22 @@ def test_export_load_and_evaluate(tiny_run, tmp_path):
     assert np.isfinite(report["feasibility_of_simulation"]["skate_speed"])
 
 
+def test_a_checkpoint_is_exported_by_its_step_count(tiny_run, tmp_path, capsys):
+    from hsn_sim.cli import main
+
+    _, _, run = tiny_run
+    out = tmp_path / "at512"
+    assert main(["export", "tracker", str(run), "-o", str(out), "--checkpoint", "512"]) == 0
+    meta = json.loads((out / "policy.json").read_text())
+    assert meta["source_model"] == "rl_model_512_steps.zip" and meta["num_timesteps"] == 512
+    assert main(["export", "tracker", str(run), "-o", str(tmp_path / "none"), "--checkpoint", "700"]) == 2
+    err = capsys.readouterr().err
+    assert "no checkpoint at 700 steps" in err and "512, 1,024" in err and not (tmp_path / "none").exists()
+    with pytest.raises(SystemExit):
+        main(["export", "tracker", str(run), "-o", str(tmp_path / "x"), "--checkpoint", "newest"])
+    assert "give best, latest, final or a checkpoint's step count" in capsys.readouterr().err
+
+
 def test_mismatched_policy_is_refused(tiny_run, tmp_path):
     _, _, run = tiny_run
     folder = export_policy(

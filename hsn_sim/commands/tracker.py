@@ -3,6 +3,7 @@ policies and training runs a command names, and the commands themselves."""
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
@@ -192,8 +193,9 @@ def cmd_train_tracker(args) -> int:
 
 def _run_model(run: Path, checkpoint: str | None) -> tuple[Path, Path]:
     """A training run's model and its statistics: ``best`` (the evaluation's best), ``latest`` (the newest
-    checkpoint) or ``final`` (saved when training ended); None: the best, or the final one without it."""
-    from hsn_sim.rl.train import latest_checkpoint, saved_config
+    checkpoint), ``final`` (saved when training ended) or a step count (that checkpoint); None: the best,
+    or the final one without it."""
+    from hsn_sim.rl.train import checkpoints, latest_checkpoint, saved_config
 
     best = (run / "best_model.zip", run / "best_vecnormalize.pkl")
     final = (run / f"{saved_config(run).run_prefix}.zip", run / "vecnormalize.pkl")
@@ -201,12 +203,28 @@ def _run_model(run: Path, checkpoint: str | None) -> tuple[Path, Path]:
         checkpoint = "best" if all(p.is_file() for p in best) else "final"
     if checkpoint == "latest":
         return latest_checkpoint(run)[:2]
+    if checkpoint.isdigit():
+        found = checkpoints(run)
+        if int(checkpoint) not in found:
+            have = ", ".join(f"{s:,}" for s in sorted(found)) or "none"
+            raise FileNotFoundError(f"{run}: no checkpoint at {int(checkpoint):,} steps; it has checkpoints at: {have}")
+        return found[int(checkpoint)]
     chosen = best if checkpoint == "best" else final
     missing = [p.name for p in chosen if not p.is_file()]
     if missing:
         has = sorted(p.name for p in run.iterdir()) if run.is_dir() else []
         raise FileNotFoundError(f"{run}: no {checkpoint} model ({', '.join(missing)} missing); the run holds: {', '.join(has)}")
     return chosen
+
+
+def _checkpoint_arg(text: str) -> str:
+    """``--checkpoint``: best, latest, final or a step count (digits; commas and underscores allowed)."""
+    digits = text.replace(",", "").replace("_", "")
+    if text in ("best", "latest", "final"):
+        return text
+    if digits.isdigit():
+        return digits
+    raise argparse.ArgumentTypeError(f"{text!r}: give best, latest, final or a checkpoint's step count, e.g. 34000000")
 
 
 def _policy_folder(path: str) -> Path:
@@ -433,9 +451,9 @@ def add_parsers(train, evaluate, export) -> None:
     p.add_argument("-o", "--output", required=True)
     p.add_argument(
         "--checkpoint",
-        choices=["best", "latest", "final"],
-        help="best: the evaluation's best; latest: the newest checkpoint; final: the model saved when training ended "
-        "(default: best, or final when the run has no best model)",
+        type=_checkpoint_arg,
+        help="best: the evaluation's best; latest: the newest checkpoint; final: the model saved when training ended; "
+        "a step count, e.g. 34000000: that checkpoint (default: best, or final when the run has no best model)",
     )
     p.add_argument(
         "--onnx", action="store_true", help="also write policy.onnx: observation normalisation and policy in one graph"

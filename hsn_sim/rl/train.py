@@ -424,17 +424,23 @@ def next_run_folder(log_folder: Path, prefix: str) -> Path:
     return root / f"{prefix}_{max(ids, default=0) + 1}"
 
 
-def latest_checkpoint(run: Path) -> tuple[Path, Path, int]:
-    found = []
+def checkpoints(run: Path) -> dict[int, tuple[Path, Path]]:
+    """A run's checkpoints that have their normalisation statistics: step count -> (model zip, statistics)."""
+    found = {}
     for zip_path in (run / "checkpoints").glob("rl_model_*_steps.zip"):
         steps = int(re.search(r"rl_model_(\d+)_steps", zip_path.name).group(1))
         stats = run / "checkpoints" / f"rl_model_vecnormalize_{steps}_steps.pkl"
         if stats.is_file():
-            found.append((steps, zip_path, stats))
+            found[steps] = (zip_path, stats)
+    return found
+
+
+def latest_checkpoint(run: Path) -> tuple[Path, Path, int]:
+    found = checkpoints(run)
     if not found:
         raise FileNotFoundError(f"{run}: no checkpoint with its normalisation statistics in {run / 'checkpoints'}")
-    steps, zip_path, stats = max(found)
-    return zip_path, stats, steps
+    steps = max(found)
+    return *found[steps], steps
 
 
 def run_from_policy(
