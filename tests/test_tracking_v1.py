@@ -681,6 +681,39 @@ def test_the_standing_evaluation_names_each_episode_not_held_and_why():
     ]
 
 
+def test_peak_forces_are_recorded_over_every_physics_step_without_changing_the_physics(library):
+    """With ``peak_force`` set, each control step is stepped one physics step at a time: the same states bit
+    for bit, and each actuator's peak is the largest |force| of the control step's physics steps (a copy of
+    the physics stepped by hand gives them)."""
+    import copy
+
+    import mujoco
+
+    from hsn_sim.envs.tracking.batch import TrackingBatch
+
+    bank = ReferenceBank(library, FIXED.physics.control_hz)
+    config = FIXED.evaluation()
+    plain, peaked = TrackingBatch(bank, config, 1), TrackingBatch(bank, config, 1)
+    peaked.peak_force = np.zeros((1, plain.models[0].nu))
+    for core in (plain, peaked):
+        core.reset_env(0, 0, 0)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        action = rng.uniform(-0.5, 0.5, (1, 35))
+        model, data = peaked.models[0], copy.copy(peaked.datas[0])  # the state before this step
+        plain.step(action)
+        peaked.step(action)
+        assert np.array_equal(plain.qpos, peaked.qpos) and np.array_equal(plain.qvel, peaked.qvel)
+        data.ctrl[:] = peaked.datas[0].ctrl  # the step's PD targets, then its physics steps by hand
+        forces = []
+        for _ in range(peaked.substeps):
+            mujoco.mj_step(model, data)
+            forces.append(np.abs(data.actuator_force.copy()))
+        assert np.array_equal(data.qpos, peaked.datas[0].qpos)
+        assert np.array_equal(peaked.peak_force[0], np.max(forces, axis=0))
+        assert (peaked.peak_force[0] >= np.abs(peaked.datas[0].actuator_force)).all()
+
+
 def test_the_tracker_evaluation_reports_the_actuators_torque_saturation():
     from hsn_sim.paths import policies_dir
     from hsn_sim.rl.evaluate import evaluate_tracker

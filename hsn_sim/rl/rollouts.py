@@ -36,7 +36,7 @@ class Episode:
     qpos: np.ndarray | None = None  # (steps + 1, nq) simulated, when recorded
     reference: np.ndarray | None = None  # (steps + 1, 21, 3) reference body positions, when recorded
     reference_qpos: np.ndarray | None = None  # (steps + 1, nq) the reference frames tracked, when recorded
-    actuator_force: np.ndarray | None = None  # (steps, nu) N m at the last physics step of each control step, when recorded
+    actuator_force: np.ndarray | None = None  # (steps, nu) N m, each control step's largest |force| over its physics steps, when recorded
 
 
 def track_clips(
@@ -62,6 +62,8 @@ def track_clips(
     for first in range(0, len(clips), batch):
         group = clips[first : first + batch]
         core = TrackingBatch(bank, config, len(group), threads)
+        if record:
+            core.peak_force = np.zeros((len(group), core.models[0].nu))
         for i, k in enumerate(group):
             core.reset_env(i, k, 0)
         target = np.array([min(max_steps, bank.length(k) - 1) for k in group])
@@ -83,7 +85,7 @@ def track_clips(
                     max_err[i] = max(max_err[i], out["body_error"][i])
                     if record:
                         qpos[i].append(core.qpos[i].copy())
-                        forces[i].append(core.datas[i].actuator_force.copy())
+                        forces[i].append(core.peak_force[i].copy())
                 if out["terminated"][i] or core.steps[i] >= target[i]:
                     active[i] = False
                     outcome[i] = (bool(out["fell"][i] or error is not None), error)

@@ -88,6 +88,9 @@ class TrackingBatch:
         self.warning_numbers = np.zeros((n, self.datas[0].warning.number.shape[0]), int)
         self.physics_error: list[str | None] = [None] * n
         self._sim: SimState | None = None  # sim_state()'s, until the next gather
+        # None, or (n, nu): each actuator's largest |force| over the physics steps of the last control step
+        # (evaluation sets it to an array, and the physics then steps one physics step at a time)
+        self.peak_force: np.ndarray | None = None
 
     def set_bank(self, bank: ReferenceBank, frames_dropped: int = 0) -> None:
         """Track ``bank`` from now on, each environment on the same clip index, its frame moved back by
@@ -193,7 +196,14 @@ class TrackingBatch:
     def _physics(self, envs) -> None:
         for i in envs:
             m, d = self.models[i], self.datas[i]
-            mujoco.mj_step(m, d, nstep=self.substeps)
+            if self.peak_force is None:
+                mujoco.mj_step(m, d, nstep=self.substeps)
+            else:  # the same steps, one at a time, to see each one's forces
+                peak = self.peak_force[i]
+                peak[:] = 0.0
+                for _ in range(self.substeps):
+                    mujoco.mj_step(m, d)
+                    np.maximum(peak, np.abs(d.actuator_force), out=peak)
             mujoco.mj_kinematics(m, d)
             mujoco.mj_comPos(m, d)
             mujoco.mj_comVel(m, d)
