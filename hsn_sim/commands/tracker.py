@@ -219,9 +219,9 @@ def _run_model(run: Path, checkpoint: str | None) -> tuple[Path, Path]:
 
 def _checkpoint_arg(text: str) -> str:
     """``--checkpoint``: best, latest, final or a step count (digits; commas and underscores allowed)."""
-    digits = text.replace(",", "").replace("_", "")
     if text in ("best", "latest", "final"):
         return text
+    digits = text.replace(",", "").replace("_", "")
     if digits.isdigit():
         return digits
     raise argparse.ArgumentTypeError(f"{text!r}: give best, latest, final or a checkpoint's step count, e.g. 34000000")

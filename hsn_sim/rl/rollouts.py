@@ -36,9 +36,8 @@ class Episode:
     qpos: np.ndarray | None = None  # (steps + 1, nq) simulated, when recorded
     reference: np.ndarray | None = None  # (steps + 1, 21, 3) reference body positions, when recorded
     reference_qpos: np.ndarray | None = None  # (steps + 1, nq) the reference frames tracked, when recorded
-    actuator_force: np.ndarray | None = (
-        None  # (steps, nu) N m, each control step's largest |force| over its physics steps, when recorded
-    )
+    # (steps, nu) N m, each control step's largest |force| over its physics steps, when recorded
+    actuator_force: np.ndarray | None = None
 
 
 def track_clips(
