@@ -119,6 +119,20 @@ def test_max_clips_draws_across_the_library():
     assert [c.name for c in library.subset(4, seed=0).clips] == [c.name for c in part.clips]
 
 
+def test_match_keeps_the_clips_whose_names_contain_a_text_and_refuses_one_that_names_none(tmp_path, capsys):
+    from hsn_sim.envs.library import MotionLibrary
+
+    library = MotionLibrary.packaged()  # 5 walks, then 5 runs, each turned -30, -15, +0, +15, +30 degrees
+    part = library.matching(["_walk", "turn+"])  # the walks, and the runs turned +0, +15, +30 (each clip once)
+    assert [c.name for c in part.clips] == [library.clips[i].name for i in (0, 1, 2, 3, 4, 7, 8, 9)]
+    assert np.array_equal(part.weights, library.weights[[0, 1, 2, 3, 4, 7, 8, 9]])
+    with pytest.raises(ValueError, match="no clip name contains 'moonwalk'"):
+        library.matching(["_walk", "moonwalk"])
+    library.save(tmp_path / "lib.npz")
+    assert main(["eval", "tracker", "tracker", "--motions", str(tmp_path / "lib.npz"), "--match", "moonwalk"]) == 2
+    assert "no clip name contains 'moonwalk'" in capsys.readouterr().err
+
+
 @pytest.fixture(scope="module")
 def short_run(tmp_path_factory):
     """A training run too short for an evaluation or a checkpoint: only the final model exists."""

@@ -299,6 +299,8 @@ def cmd_eval_tracker(args) -> int:
     policy = TrackerPolicy.load(_policy_folder(args.policy))
     cache = Path(args.cache) if args.cache else cache_dir()
     library = _evaluation_library(args.motions, args.groups, Path(args.log_folder), cache)
+    if args.match:
+        library = library.matching(args.match)
     if args.max_clips:
         library = library.subset(args.max_clips, seed=args.seed)
     report = evaluate_tracker(
@@ -436,7 +438,10 @@ def add_parsers(train, evaluate, export) -> None:
         "walks, runs and turns), a library .npz, or motion files and folders (any format 'data import' reads)",
     )
     p.add_argument("--groups", type=names_arg, help="with held_out/validation: only these groups, e.g. bandai-namco")
-    p.add_argument("--max-clips", type=int, help="evaluate on this many clips drawn at random across the library")
+    p.add_argument(
+        "--match", nargs="+", metavar="TEXT", help="only the clips whose names contain one of these, e.g. _run_ musical"
+    )
+    p.add_argument("--max-clips", type=int, help="evaluate on this many clips drawn at random across the library (after --match)")
     p.add_argument("--seed", type=int, default=0, help="the draw of --max-clips")
     p.add_argument("--json", help="write the full report (per clip) to this file")
     p.add_argument("--videos", help="folder for videos of the best and the worst episode")

@@ -135,6 +135,18 @@ class MotionLibrary:
             weights[hits] *= factor
         return MotionLibrary(self.clips, weights)
 
+    def matching(self, patterns: list[str]) -> MotionLibrary:
+        """The clips whose names contain any of ``patterns``, in library order with their weights; a pattern
+        that names no clip is refused."""
+        keep = np.zeros(len(self.clips), bool)
+        for pattern in patterns:
+            hits = self.named(pattern)
+            if not hits.any():
+                raise ValueError(f"no clip name contains {pattern!r} (of {len(self.clips)} clips, e.g. {self.clips[0].name!r})")
+            keep |= hits
+        picks = np.flatnonzero(keep)
+        return MotionLibrary([self.clips[i] for i in picks], self.weights[picks])
+
     def named(self, pattern: str) -> np.ndarray:
         """(clips,) bool: whose names contain ``pattern``."""
         return np.array([pattern in c.name for c in self.clips])
