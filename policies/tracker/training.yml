@@ -6,9 +6,9 @@ task:
     control_hz: 30
     physics_hz: 240
   action:
-    fraction: 0.25
+    fraction: 0.4
     low: 0.15
-    high: 0.6
+    high: 1.2
     velocity_lead: 0.0
   observation:
     future_frames: 2
@@ -75,7 +75,7 @@ n_envs: 64
 threads: 1
 seed: 0
 log_folder: runs
-learning_rate: 6.1e-06
+learning_rate: 1.22e-05
 target_kl: 0.1
 n_steps: 64
 batch_size: 2048
