@@ -129,27 +129,21 @@ class MotionLibrary:
         for pattern, factor in scales.items():
             if not (np.isfinite(factor) and factor >= 0):
                 raise ValueError(f"weight factor for {pattern!r} must be a non-negative number, got {factor}")
-            hits = self.named(pattern)
-            if not hits.any():
-                raise ValueError(f"no clip name contains {pattern!r}")
-            weights[hits] *= factor
+            weights[self.named(pattern)] *= factor
         return MotionLibrary(self.clips, weights)
 
     def matching(self, patterns: list[str]) -> MotionLibrary:
         """The clips whose names contain any of ``patterns``, in library order with their weights; a pattern
         that names no clip is refused."""
-        keep = np.zeros(len(self.clips), bool)
-        for pattern in patterns:
-            hits = self.named(pattern)
-            if not hits.any():
-                raise ValueError(f"no clip name contains {pattern!r} (of {len(self.clips)} clips, e.g. {self.clips[0].name!r})")
-            keep |= hits
-        picks = np.flatnonzero(keep)
+        picks = np.flatnonzero(np.any([self.named(pattern) for pattern in patterns], axis=0))
         return MotionLibrary([self.clips[i] for i in picks], self.weights[picks])
 
     def named(self, pattern: str) -> np.ndarray:
-        """(clips,) bool: whose names contain ``pattern``."""
-        return np.array([pattern in c.name for c in self.clips])
+        """(clips,) bool: whose names contain ``pattern``; a pattern that names no clip is refused."""
+        hits = np.array([pattern in c.name for c in self.clips])
+        if not hits.any():
+            raise ValueError(f"no clip name contains {pattern!r} (of {len(self.clips)} clips, e.g. {self.clips[0].name!r})")
+        return hits
 
     @property
     def frames(self) -> int:
